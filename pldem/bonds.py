@@ -1,0 +1,96 @@
+"""Pair search: every pair of particles within the horizon.
+
+Contract
+--------
+:func:`find_pairs` returns a :class:`PairTable` of ``m`` pairs ``(i, j)`` with
+``i < j`` whose reference distance is at most ``horizon * (r_i + r_j) / 2``
+(the paper's "five times the average radius" for ``horizon = 5``).  Pairs whose
+connecting segment crosses a pre-crack are kept as *contact-only* pairs
+(``bonded = False``): they carry no cohesive bond but can still push on each
+other through the granular law.  The search uses ``scipy.spatial.cKDTree``;
+no O(n^2) loop.
+
+The pair list is fixed for a whole run (quasi-static, small displacements):
+it is the sparsity pattern of the tangent.  Broken bonds flip ``bonded`` to
+false in the *state*, never in this reference table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .geometry import crosses_any
+from .particles import Particles
+
+Array = NDArray[np.float64]
+IndexArray = NDArray[np.int64]
+
+
+@dataclass(frozen=True)
+class PairTable:
+    """Reference pair list.
+
+    Parameters
+    ----------
+    i, j : ndarray of int, shape [m]
+        Particle indices, ``i < j``.
+    length : ndarray, shape [m]
+        Reference distance ``|X_j - X_i|`` (mm): every bond is stress-free there.
+    bonded : ndarray of bool, shape [m]
+        Whether the pair starts with a cohesive bond (false across pre-cracks).
+    """
+
+    i: IndexArray
+    j: IndexArray
+    length: Array
+    bonded: NDArray[np.bool_]
+
+    @property
+    def count(self) -> int:
+        """Number of pairs ``m``."""
+        return int(self.i.shape[0])
+
+
+def find_pairs(
+    particles: Particles, horizon: float = 5.0, cracks: list[Array] | None = None
+) -> PairTable:
+    """Find every pair within ``horizon`` mean radii of each other.
+
+    Parameters
+    ----------
+    particles : Particles
+        The assembly.
+    horizon : float
+        Pair cut-off in mean radii: pairs with ``|X_i - X_j| <= horizon (r_i + r_j)/2``.
+    cracks : list of ndarray [2, 2], optional
+        Pre-crack segments (mm); pairs crossing one are contact-only.
+
+    Returns
+    -------
+    PairTable
+    """
+    if not horizon > 0:
+        raise ValueError(f"horizon must be > 0, got {horizon!r}")
+    x = particles.positions
+    r = particles.radii
+    tree = cKDTree(x)
+    # Slightly inflated radius so lattice shells exactly at the horizon are not lost to round-off.
+    cut = horizon * float(r.max()) * (1.0 + 1e-9)
+    pairs = tree.query_pairs(cut, output_type="ndarray").astype(np.int64)
+    if pairs.size == 0:
+        pairs = np.zeros((0, 2), dtype=np.int64)
+    pairs.sort(axis=1)
+    i, j = pairs[:, 0], pairs[:, 1]
+    length = np.linalg.norm(x[j] - x[i], axis=1)
+    keep = length <= horizon * 0.5 * (r[i] + r[j]) * (1.0 + 1e-9)
+    i, j, length = i[keep], j[keep], length[keep]
+    order = np.lexsort((j, i))  # deterministic order independent of the tree
+    i, j, length = i[order], j[order], length[order]
+    bonded = np.ones(i.shape[0], dtype=bool)
+    if cracks:
+        bonded &= ~crosses_any(x[i], x[j], cracks)
+    return PairTable(i, j, length, bonded)

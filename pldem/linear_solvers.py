@@ -1,0 +1,338 @@
+"""Linear solvers for the symmetric tangent, made by small factories.
+
+Contract
+--------
+:func:`make_linear_solver` takes a name or a ``(name, {options})`` pair (as
+PyAMG does) and returns a :class:`LinearSolver`: a callable
+``solve(A, b, near_nullspace=None) -> x`` for a square CSC matrix ``A``
+[f, f] and right-hand side ``b`` [f].  Solvers keep what they can between
+calls (CHOLMOD's symbolic analysis, an AMG hierarchy) and count their work in
+``stats``.
+
+Names
+-----
+``cholmod``  CHOLMOD supernodal Cholesky (scikit-sparse), analysed once with a
+             fill-reducing ordering (``ordering="nesdis"``: nested dissection),
+             refactorised in place for every new tangent with the same pattern.
+``amg``      PyAMG smoothed aggregation with the rigid-body near-nullspace,
+             used as a preconditioner for conjugate gradients.
+``splu``     SciPy's SuperLU (works on indefinite matrices too).
+``auto``     ``cholmod`` when scikit-sparse imports, else ``splu`` below
+             ``amg_above`` unknowns and ``amg`` above (the fallback is logged).
+
+A tangent that is not positive definite makes ``cholmod`` raise
+:class:`NotPositiveDefiniteError` and ``amg`` raise :class:`LinearSolveError`
+when CG fails; the Newton solver then applies its documented fallback
+(diagonal shift, then SuperLU).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from numpy.typing import NDArray
+
+Array = NDArray[np.float64]
+log = logging.getLogger("pldem.linear_solvers")
+
+
+class LinearSolveError(RuntimeError):
+    """The linear solver could not solve the system."""
+
+
+class NotPositiveDefiniteError(LinearSolveError):
+    """The matrix handed to a Cholesky solver is not positive definite."""
+
+
+def cholmod_available() -> bool:
+    """Whether scikit-sparse's CHOLMOD can be imported."""
+    try:
+        import sksparse.cholmod  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+_warned_fallback = False
+
+
+def _warn_fallback(reason: str) -> None:
+    global _warned_fallback
+    if not _warned_fallback:
+        msg = (
+            f"CHOLMOD unavailable ({reason}); falling back to pyamg/SuperLU. "
+            "Install libsuitesparse-dev and `pip install 'pldem[cholmod]'` for the fast path."
+        )
+        warnings.warn(msg, RuntimeWarning, stacklevel=3)
+        log.warning(msg)
+        _warned_fallback = True
+
+
+class LinearSolver:
+    """Base class: a callable ``solve(A, b, near_nullspace=None) -> x`` with ``stats``."""
+
+    name = "base"
+
+    def __init__(self) -> None:
+        self.stats: dict[str, float] = {
+            "factorizations": 0,
+            "solves": 0,
+            "iterations": 0,
+            "factor_time": 0.0,
+            "solve_time": 0.0,
+        }
+
+    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        """One-line description for logs."""
+        return self.name
+
+
+class CholmodSolver(LinearSolver):
+    """CHOLMOD Cholesky: symbolic analysis once per pattern, numeric refactor in place."""
+
+    name = "cholmod"
+
+    def __init__(self, ordering: str = "nesdis", mode: str = "supernodal") -> None:
+        super().__init__()
+        from sksparse import cholmod
+
+        choices = ("natural", "amd", "metis", "nesdis", "colamd", "default", "best")
+        if ordering not in choices:
+            raise ValueError(f"cholmod ordering {ordering!r} unknown; choose one of {choices}")
+        if mode not in ("supernodal", "simplicial", "auto"):
+            raise ValueError(f"cholmod mode {mode!r} unknown; choose supernodal/simplicial/auto")
+        self._cholmod = cholmod
+        self.ordering = ordering
+        self.mode = mode
+        self._factor = None
+        self._pattern: tuple[Array, Array] | None = None
+        self.factor = None  # last numeric factor, for reuse by callers
+
+    def _same_pattern(self, A: sp.csc_matrix) -> bool:
+        if self._pattern is None:
+            return False
+        indptr, indices = self._pattern
+        return (
+            indptr.shape == A.indptr.shape
+            and indices.shape == A.indices.shape
+            and np.array_equal(indptr, A.indptr)
+            and np.array_equal(indices, A.indices)
+        )
+
+    def factorize(self, A: sp.csc_matrix) -> Any:
+        """Numeric factorisation of ``A`` (analysing its pattern if new); returns the factor."""
+        A = sp.csc_matrix(A)
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", self._cholmod.CholmodTypeConversionWarning)
+            if not self._same_pattern(A):
+                self._factor = self._cholmod.analyze(
+                    A, mode=self.mode, ordering_method=self.ordering
+                )
+                self._pattern = (A.indptr.copy(), A.indices.copy())
+            try:
+                self._factor.cholesky_inplace(A)
+            except self._cholmod.CholmodNotPositiveDefiniteError as exc:
+                raise NotPositiveDefiniteError(str(exc)) from exc
+        self.stats["factorizations"] += 1
+        self.stats["factor_time"] += time.perf_counter() - t0
+        self.factor = self._factor
+        return self._factor
+
+    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+        factor = self.factorize(A)
+        t0 = time.perf_counter()
+        x = factor.solve_A(b)
+        self.stats["solves"] += 1
+        self.stats["solve_time"] += time.perf_counter() - t0
+        return np.asarray(x).ravel()
+
+    def describe(self) -> str:
+        return f"cholmod ({self.mode}, ordering {self.ordering})"
+
+
+class SuperLUSolver(LinearSolver):
+    """SciPy SuperLU with COLAMD ordering; handles indefinite matrices."""
+
+    name = "splu"
+
+    def __init__(self, permc_spec: str = "COLAMD") -> None:
+        super().__init__()
+        choices = ("NATURAL", "MMD_ATA", "MMD_AT_PLUS_A", "COLAMD")
+        if permc_spec not in choices:
+            raise ValueError(f"splu permc_spec {permc_spec!r} unknown; choose one of {choices}")
+        self.permc_spec = permc_spec
+
+    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+        t0 = time.perf_counter()
+        try:
+            lu = spla.splu(sp.csc_matrix(A), permc_spec=self.permc_spec)
+        except RuntimeError as exc:  # exactly singular
+            raise LinearSolveError(f"SuperLU: {exc}") from exc
+        t1 = time.perf_counter()
+        x = lu.solve(b)
+        self.stats["factorizations"] += 1
+        self.stats["solves"] += 1
+        self.stats["factor_time"] += t1 - t0
+        self.stats["solve_time"] += time.perf_counter() - t1
+        if not np.all(np.isfinite(x)):
+            raise LinearSolveError("SuperLU returned a non-finite solution (singular matrix)")
+        return x
+
+
+class AMGSolver(LinearSolver):
+    """Smoothed-aggregation AMG (pyamg) preconditioning conjugate gradients.
+
+    Parameters
+    ----------
+    tol : float
+        Relative residual tolerance of CG.
+    maxiter : int
+        CG iteration limit; exceeding it raises :class:`LinearSolveError`.
+    rebuild_every : int
+        Rebuild the AMG hierarchy every this many solves (1 = always); between
+        rebuilds the old hierarchy preconditions the new matrix.
+    """
+
+    name = "amg"
+
+    def __init__(self, tol: float = 1e-10, maxiter: int = 2000, rebuild_every: int = 1) -> None:
+        super().__init__()
+        import pyamg  # noqa: F401  (fail early if missing)
+
+        if not 0 < tol < 1:
+            raise ValueError(f"amg tol must be in (0, 1), got {tol!r}")
+        self.tol = float(tol)
+        self.maxiter = int(maxiter)
+        self.rebuild_every = max(1, int(rebuild_every))
+        self._ml = None
+        self._age = 0
+
+    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+        import pyamg
+
+        A = sp.csr_matrix(A)
+        t0 = time.perf_counter()
+        if self._ml is None or self._age >= self.rebuild_every or self._ml.levels[0].A.shape != A.shape:
+            B = near_nullspace if near_nullspace is not None else np.ones((A.shape[0], 1))
+            self._ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="symmetric")
+            self._age = 0
+            self.stats["factorizations"] += 1
+        self._age += 1
+        t1 = time.perf_counter()
+        M = self._ml.aspreconditioner(cycle="V")
+        its = 0
+
+        def count(_: Array) -> None:
+            nonlocal its
+            its += 1
+
+        x, info = spla.cg(A, b, rtol=self.tol, atol=0.0, maxiter=self.maxiter, M=M, callback=count)
+        self.stats["factor_time"] += t1 - t0
+        self.stats["solve_time"] += time.perf_counter() - t1
+        self.stats["solves"] += 1
+        self.stats["iterations"] += its
+        if info != 0 or not np.all(np.isfinite(x)):
+            raise LinearSolveError(f"AMG-CG did not converge (info={info}, {its} iterations)")
+        return x
+
+    def describe(self) -> str:
+        return f"amg (smoothed aggregation + CG, tol {self.tol:g})"
+
+
+def _make_auto(amg_above: int = 200_000, **kwargs: Any) -> LinearSolver:
+    if cholmod_available():
+        return CholmodSolver(**kwargs)
+    _warn_fallback("scikit-sparse not importable")
+    return _AutoFallback(amg_above)
+
+
+class _AutoFallback(LinearSolver):
+    """SuperLU for small systems, AMG for large ones (used when CHOLMOD is missing)."""
+
+    name = "auto"
+
+    def __init__(self, amg_above: int) -> None:
+        super().__init__()
+        self.amg_above = amg_above
+        self._lu = SuperLUSolver()
+        self._amg: AMGSolver | None = None
+        self.stats = self._lu.stats
+
+    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+        if A.shape[0] <= self.amg_above:
+            return self._lu(A, b)
+        if self._amg is None:
+            self._amg = AMGSolver()
+            self.stats = self._amg.stats
+        return self._amg(A, b, near_nullspace)
+
+    def describe(self) -> str:
+        return f"auto fallback (splu up to {self.amg_above} unknowns, amg above)"
+
+
+def _make_cholmod(**kwargs: Any) -> LinearSolver:
+    if not cholmod_available():
+        _warn_fallback("scikit-sparse not importable, 'cholmod' requested")
+        return _AutoFallback(200_000)
+    return CholmodSolver(**kwargs)
+
+
+SOLVERS: dict[str, Callable[..., LinearSolver]] = {
+    "cholmod": _make_cholmod,
+    "amg": AMGSolver,
+    "splu": SuperLUSolver,
+    "auto": _make_auto,
+}
+
+
+def make_linear_solver(spec: str | tuple[str, dict[str, Any]] | LinearSolver = "auto") -> LinearSolver:
+    """Make a linear solver from a name or a ``(name, {options})`` pair.
+
+    Raises
+    ------
+    ValueError
+        For an unknown name (listing the choices) or an unknown option.
+    """
+    if isinstance(spec, LinearSolver):
+        return spec
+    if isinstance(spec, str):
+        name, options = spec, {}
+    elif isinstance(spec, (tuple, list)) and len(spec) == 2 and isinstance(spec[1], dict):
+        name, options = spec[0], dict(spec[1])
+    else:
+        raise ValueError(f"linear solver must be a name or (name, {{options}}), got {spec!r}")
+    if name not in SOLVERS:
+        raise ValueError(f"unknown linear solver {name!r}; choose one of {', '.join(SOLVERS)}")
+    try:
+        return SOLVERS[name](**options)
+    except TypeError as exc:
+        raise ValueError(f"linear solver {name!r}: bad option ({exc})") from exc
+
+
+def rigid_body_modes(positions: Array, free: NDArray[np.int64]) -> Array:
+    """Rigid-body modes [f, 3 (2D) or 6 (3D)] restricted to the free DOFs ``free``."""
+    n, dim = positions.shape
+    x = positions - positions.mean(axis=0)
+    modes = []
+    for d in range(dim):
+        m = np.zeros((n, dim))
+        m[:, d] = 1.0
+        modes.append(m)
+    rot_axes = [(0, 1)] if dim == 2 else [(0, 1), (1, 2), (0, 2)]
+    for a, b in rot_axes:
+        m = np.zeros((n, dim))
+        m[:, a], m[:, b] = -x[:, b], x[:, a]
+        modes.append(m)
+    B = np.stack([m.ravel()[free] for m in modes], axis=1)
+    return B

@@ -1,0 +1,309 @@
+"""Incremental displacement-control loop with bond breaking between load steps.
+
+Contract
+--------
+:class:`LoadHistoryRunner` drives a :class:`~pldem.model.Model` through a
+sequence of target load factors ``[k]`` (prescribed displacement = load factor
+x constraint values).  For every target it
+
+1. solves the increment with Newton (:class:`~pldem.equilibrium.EquilibriumSolver`),
+   halving the increment on failure up to ``max_cutbacks`` times;
+2. removes bonds past ``s_d`` (:func:`~pldem.fracture.bonds_to_break`), tags
+   free fragments, and re-solves at the same load until no bond exceeds
+   ``s_d`` (at most ``max_rounds`` rounds);
+3. yields a :class:`StepRecord` and the converged :class:`~pldem.state.State`.
+
+When Newton gives up, the runner stops, keeps the last converged state and
+sets ``stopped_reason``.  Every removal is recorded in ``removals``.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .assembly import internal_force, pair_response
+from .equilibrium import EquilibriumSolver, NewtonOptions
+from .fracture import bonds_to_break, find_fragments
+from .linear_solvers import LinearSolver
+from .model import Model
+from .state import State, initial_state
+
+Array = NDArray[np.float64]
+log = logging.getLogger("pldem.loading")
+
+
+@dataclass(frozen=True)
+class FractureOptions:
+    """Bond-removal settings.
+
+    Parameters
+    ----------
+    enabled : bool
+        Break bonds past ``s_d`` (false: purely elastic-nonlinear run).
+    strategy : {"critical", "all"}
+        See :func:`pldem.fracture.bonds_to_break`.
+    batch_tolerance : float
+        Relative band of the ``critical`` strategy.
+    max_rounds : int
+        Removal/re-equilibration rounds allowed per load step.
+    """
+
+    enabled: bool = True
+    strategy: str = "critical"
+    batch_tolerance: float = 0.01
+    max_rounds: int = 2000
+
+
+@dataclass(frozen=True)
+class SteppingOptions:
+    """Load-stepping settings: ``max_cutbacks`` halvings of a failed increment."""
+
+    max_cutbacks: int = 8
+
+
+@dataclass(frozen=True)
+class StepRecord:
+    """One converged state of the run (one row of ``history.csv``).
+
+    ``displacement`` (mm) and ``reaction`` (N) are for the loaded constraint
+    set along its loading component; ``reactions`` holds every set's reaction
+    vector.  Energies in N mm.
+    """
+
+    step: int
+    load_factor: float
+    displacement: float
+    reaction: float
+    newton_iterations: int
+    fracture_rounds: int
+    broken_now: int
+    broken_bonds: int
+    energy: float
+    external_work: float
+    dissipated: float
+    released: float
+    cutbacks: int
+    free_fragments: int
+    reactions: dict[str, list[float]] = field(default_factory=dict)
+
+    def row(self) -> dict[str, float | int]:
+        """Flat dict for CSV output (reactions expanded to ``reaction_<set>_<axis>``)."""
+        d = asdict(self)
+        reactions = d.pop("reactions")
+        for name, vec in reactions.items():
+            for axis, value in zip("xyz", vec):
+                d[f"reaction_{name}_{axis}"] = value
+        return d
+
+
+@dataclass(frozen=True)
+class Removal:
+    """A bond removal: load step, pair index, particles, load factor, ``s / s_d``."""
+
+    step: int
+    bond: int
+    i: int
+    j: int
+    load_factor: float
+    stretch_ratio: float
+
+
+def loaded_set(model: Model) -> tuple[str, int, float]:
+    """Name, component and value (mm at load factor 1) of the set that drives the load."""
+    best = ("", 0, 0.0)
+    for s in model.constraints:
+        for c, v in zip(s.components, s.values):
+            if abs(v) > abs(best[2]):
+                best = (s.name, c, v)
+    return best
+
+
+class LoadHistoryRunner:
+    """Run a load history; iterate :meth:`steps` to get records as they converge.
+
+    Parameters
+    ----------
+    model : Model
+    load_factors : sequence of float
+        Increasing target load factors, e.g. ``np.linspace(0, 1, 101)[1:]``.
+    linear_solver : str, (str, dict) or LinearSolver
+    newton, fracture, stepping : option dataclasses
+    state : State, optional
+        Start state (a checkpoint); default the undeformed state.
+    removals : list of Removal, optional
+        Removals before ``state`` (when resuming).
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        load_factors: Sequence[float] | Array,
+        linear_solver: str | tuple | LinearSolver = "auto",
+        newton: NewtonOptions | None = None,
+        fracture: FractureOptions | None = None,
+        stepping: SteppingOptions | None = None,
+        state: State | None = None,
+        removals: list[Removal] | None = None,
+        equilibrium: EquilibriumSolver | None = None,
+    ) -> None:
+        self.model = model
+        self.targets = np.asarray(load_factors, dtype=float)
+        self.equilibrium = equilibrium or EquilibriumSolver(model, linear_solver, newton)
+        self.fracture = fracture or FractureOptions()
+        self.stepping = stepping or SteppingOptions()
+        self.state = state.copy() if state is not None else initial_state(model)
+        self.removals: list[Removal] = list(removals or [])
+        self.stopped_reason = ""
+        self.loaded = loaded_set(model)
+        self._set_dofs = {
+            s.name: (s.indices[:, None] * model.dim + np.arange(model.dim)[None, :])
+            for s in model.constraints
+        }
+
+    # -- records ----------------------------------------------------------------
+    def _forces(self, state: State) -> tuple[Array, Array]:
+        resp = state.extra.get("response")
+        if resp is None:
+            resp = pair_response(self.model, state.u, state.intact)
+            state.extra["response"] = resp
+            state.extra["internal_force"] = internal_force(self.model, resp)
+        return resp.energy, state.extra["internal_force"]
+
+    def reactions(self, state: State) -> dict[str, list[float]]:
+        """Reaction force vector (N) of every constraint set, by name."""
+        _, f = self._forces(state)
+        return {name: f[dofs].sum(axis=0).tolist() for name, dofs in self._set_dofs.items()}
+
+    def record(self, state: State, iterations: int, rounds: int, broken_now: int, cutbacks: int):
+        """Build the :class:`StepRecord` of a converged state."""
+        energy, _ = self._forces(state)
+        reactions = self.reactions(state)
+        name, comp, value = self.loaded
+        reaction = reactions[name][comp] if name else 0.0
+        n_free = int(np.unique(state.fragment[~state.active]).size)
+        return StepRecord(
+            step=state.step,
+            load_factor=state.load_factor,
+            displacement=state.load_factor * value,
+            reaction=float(reaction),
+            newton_iterations=iterations,
+            fracture_rounds=rounds,
+            broken_now=broken_now,
+            broken_bonds=int(np.count_nonzero(self.model.pairs.bonded & ~state.intact)),
+            energy=float(energy.sum()),
+            external_work=state.external_work,
+            dissipated=state.dissipated,
+            released=float(state.extra.get("released", 0.0)),
+            cutbacks=cutbacks,
+            free_fragments=n_free,
+            reactions=reactions,
+        )
+
+    def _work_increment(self, old: State, new: State) -> float:
+        lay = self.model.layout
+        _, f_old = self._forces(old)
+        _, f_new = self._forces(new)
+        du = new.u.reshape(-1)[lay.prescribed] - old.u.reshape(-1)[lay.prescribed]
+        return 0.5 * float(np.dot(f_old[lay.prescribed] + f_new[lay.prescribed], du))
+
+    # -- the loop ---------------------------------------------------------------
+    def _break_bonds(self, state: State) -> tuple[State, bool, int, int, int]:
+        """Remove bonds and re-equilibrate until none is past s_d.
+
+        Returns the last converged state, whether it is final (no bond past
+        ``s_d``), and the counts of rounds, broken bonds and Newton iterations.
+        """
+        rounds = broken = iterations = 0
+        s_d = self.model.constants.s_d
+        while True:
+            resp = state.extra["response"]
+            idx = bonds_to_break(
+                resp.s, s_d, state.intact, self.fracture.strategy, self.fracture.batch_tolerance
+            )
+            if idx.size == 0:
+                return state, True, rounds, broken, iterations
+            if rounds >= self.fracture.max_rounds:
+                self.stopped_reason = (
+                    f"more than {self.fracture.max_rounds} bond-removal rounds at load factor "
+                    f"{state.load_factor:.6g}"
+                )
+                return state, False, rounds, broken, iterations
+            trial = state.copy()
+            e_before = float(resp.energy.sum())
+            removed_energy = float(resp.energy[idx].sum())
+            trial.intact[idx] = False
+            trial.dissipated += removed_energy
+            trial.fragment, trial.active = find_fragments(self.model, trial.intact)
+            rep = self.equilibrium.solve(trial, state.load_factor)
+            iterations += rep.iterations
+            if not rep.converged:
+                self.stopped_reason = (
+                    f"re-equilibration after removing {idx.size} bond(s) at load factor "
+                    f"{state.load_factor:.6g} failed: {rep.reason}"
+                )
+                return state, False, rounds, broken, iterations
+            new = rep.state
+            e_after = float(new.extra["response"].energy.sum())
+            new.extra["released"] = float(state.extra.get("released", 0.0)) + (
+                e_before - removed_energy - e_after
+            )
+            ratio = resp.s[idx] / s_d[idx]
+            self.removals.extend(
+                Removal(new.step, int(b), int(self.model.pairs.i[b]), int(self.model.pairs.j[b]),
+                        new.load_factor, float(q))
+                for b, q in zip(idx, ratio)
+            )
+            broken += idx.size
+            rounds += 1
+            state = new
+
+    def steps(self, callback: Callable[[str, dict], None] | None = None) -> Iterator[
+        tuple[StepRecord, State]
+    ]:
+        """Advance through the targets, yielding ``(record, state)`` per converged state."""
+        self._forces(self.state)
+        for target in self.targets:
+            if target <= self.state.load_factor + 1e-15:
+                continue
+            increment = target - self.state.load_factor
+            cutbacks = 0
+            while self.state.load_factor < target - 1e-15:
+                lam = min(target, self.state.load_factor + increment)
+                rep = self.equilibrium.solve(self.state, lam)
+                if not rep.converged:
+                    cutbacks += 1
+                    if cutbacks > self.stepping.max_cutbacks:
+                        self.stopped_reason = (
+                            f"load factor {lam:.6g}: {rep.reason} after {cutbacks - 1} cutbacks"
+                        )
+                        return
+                    increment *= 0.5
+                    if callback:
+                        callback("cutback", {"load_factor": lam, "reason": rep.reason})
+                    continue
+                new = rep.state
+                new.step = self.state.step + 1
+                new.external_work = self.state.external_work + self._work_increment(
+                    self.state, new
+                )
+                new.extra["released"] = float(self.state.extra.get("released", 0.0))
+                iterations, rounds, broken = rep.iterations, 0, 0
+                if self.fracture.enabled:
+                    new, final, rounds, broken, it2 = self._break_bonds(new)
+                    iterations += it2
+                    if not final:
+                        # keep (and report) the last converged state, then stop
+                        self.state = new
+                        yield self.record(new, iterations, rounds, broken, cutbacks), new
+                        return
+                self.state = new
+                yield self.record(new, iterations, rounds, broken, cutbacks), new
+
+    def run(self) -> list[StepRecord]:
+        """Run to the end (or until Newton gives up); return the history."""
+        return [rec for rec, _ in self.steps()]

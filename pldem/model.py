@@ -1,0 +1,125 @@
+"""The model: reference state assembled from particles, pairs, pair law and constraints.
+
+Contract
+--------
+:class:`Model` is a frozen bundle of reference data; it does no I/O and holds
+no evolving state (that is :class:`pldem.state.State`).  Per-pair constants
+are plain arrays of shape ``[m]`` derived once by :func:`build_model`:
+
+* cohesive law: ``R`` (well distance), ``r0 = L - R`` (hard core), ``s_d``
+  (peak, Eq. 13), so every bond is stress-free at its reference length ``L``;
+* granular contact (Eqs. 9-10) for broken or never-bonded pairs: contact at
+  ``r = r_i + r_j``, hard core ``r0c``, ``s_c = r_i + r_j - r0c``, coefficient
+  ``c`` with ``K(s_c) = K0``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .bonds import PairTable
+from .constraints import DirichletSet, DofLayout, dof_layout
+from .pair_laws import LennardJonesLaw, contact_coefficient, peak_ratio
+from .particles import Particles
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class PairConstants:
+    """Per-pair constants, each of shape [m] (lengths in mm, c in N mm^n).
+
+    ``offset`` [m, dim] is the reference vector ``X_j - X_i``: kept so that the
+    elongation ``r - L`` is computed from displacement differences without the
+    round-off of subtracting large coordinates.
+    """
+
+    offset: Array
+    R: Array
+    r0: Array
+    s_d: Array
+    contact_r0: Array
+    contact_s: Array
+    contact_c: Array
+
+
+@dataclass(frozen=True)
+class Model:
+    """Reference state of a particle model.
+
+    Attributes
+    ----------
+    particles : Particles
+    pairs : PairTable
+    law : LennardJonesLaw
+    constraints : tuple of DirichletSet
+    constants : PairConstants
+    layout : DofLayout
+    contact : bool
+        Whether broken/never-bonded pairs repel through the granular law.
+    """
+
+    particles: Particles
+    pairs: PairTable
+    law: LennardJonesLaw
+    constraints: tuple[DirichletSet, ...]
+    constants: PairConstants
+    layout: DofLayout
+    contact: bool = True
+
+    @property
+    def dim(self) -> int:
+        """Spatial dimension."""
+        return self.particles.dim
+
+    @property
+    def n_dofs(self) -> int:
+        """Number of degrees of freedom ``n * dim``."""
+        return self.particles.count * self.particles.dim
+
+    @property
+    def force_scale(self) -> float:
+        """Characteristic pair force (N): the peak force of a nearest-neighbour bond."""
+        from .pair_laws import lj_peak_force
+
+        L = self.particles.spacing
+        return float(lj_peak_force(self.law.well_distance(L), self.law.K0, self.law.n))
+
+    def prescribed_displacement(self, load_factor: float) -> Array:
+        """Displacement of the prescribed DOFs at ``load_factor`` (mm), shape [c]."""
+        return load_factor * self.layout.prescribed_values
+
+
+def build_model(
+    particles: Particles,
+    pairs: PairTable,
+    law: LennardJonesLaw,
+    constraints: tuple[DirichletSet, ...] | list[DirichletSet],
+    contact: bool = True,
+) -> Model:
+    """Derive per-pair constants and the DOF layout and bundle them into a :class:`Model`."""
+    constraints = tuple(constraints)
+    for s in constraints:
+        if s.indices.size and (s.indices.max() >= particles.count or s.indices.min() < 0):
+            raise ValueError(f"constraint set {s.name!r} names particles outside 0..n-1")
+    L = pairs.length
+    R = law.well_distance(L)
+    rho = peak_ratio(law.n)
+    touch = particles.radii[pairs.i] + particles.radii[pairs.j]
+    # Contact hard core placed like the cohesive one of a touching pair: the same
+    # compressive response whether a nearest bond is intact or broken (docs/model.md).
+    contact_s = touch * law.critical_strain / (rho - 1.0)
+    constants = PairConstants(
+        offset=particles.positions[pairs.j] - particles.positions[pairs.i],
+        R=R,
+        r0=L - R,
+        s_d=rho * R,
+        contact_r0=touch - contact_s,
+        contact_s=contact_s,
+        contact_c=contact_coefficient(law.K0, contact_s, law.contact_exponent),
+    )
+    layout = dof_layout(constraints, particles.count, particles.dim)
+    return Model(particles, pairs, law, constraints, constants, layout, contact)

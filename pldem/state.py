@@ -1,0 +1,61 @@
+"""Evolving state of a run: plain arrays, copied at every converged step.
+
+Contract
+--------
+``u`` [n, dim] displacements (mm); ``intact`` [m] bond states (``True`` =
+cohesive bond present, pairs that were never bonded are ``False`` from the
+start); ``active`` [n] particles that take part in the solve (``False`` in free
+fragments, whose displacement is frozen); ``fragment`` [n] connected-component
+label (0 = the largest constrained piece, labels in order of first particle);
+``load_factor`` the load parameter (prescribed displacement = load_factor x
+values of the constraint sets).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .model import Model
+
+Array = NDArray[np.float64]
+
+
+@dataclass
+class State:
+    """Mutable state of a run (copy with :meth:`copy` before changing)."""
+
+    u: Array
+    intact: NDArray[np.bool_]
+    active: NDArray[np.bool_]
+    fragment: NDArray[np.int64]
+    load_factor: float = 0.0
+    step: int = 0
+    # cumulative energies (N mm): external work, bond dissipation, relaxation loss
+    external_work: float = 0.0
+    dissipated: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    def copy(self) -> State:
+        """Deep copy of the arrays."""
+        return replace(
+            self,
+            u=self.u.copy(),
+            intact=self.intact.copy(),
+            active=self.active.copy(),
+            fragment=self.fragment.copy(),
+            extra=dict(self.extra),
+        )
+
+
+def initial_state(model: Model) -> State:
+    """Undeformed state with every bond of the pair table intact."""
+    n = model.particles.count
+    return State(
+        u=np.zeros((n, model.dim)),
+        intact=model.pairs.bonded.copy(),
+        active=np.ones(n, dtype=bool),
+        fragment=np.zeros(n, dtype=np.int64),
+    )
