@@ -177,7 +177,9 @@ class EquilibriumSolver:
         except NotPositiveDefiniteError:
             report.clipped += 1
             clipped = replace(resp, K=np.maximum(resp.K, 0.0))
-            return self.linear_solve(self.pattern.assemble(pair_blocks(clipped), active), rhs, report)
+            return self.linear_solve(
+                self.pattern.assemble(pair_blocks(clipped), active), rhs, report
+            )
 
     def feasible(self, u: Array, intact: NDArray[np.bool_]) -> bool:
         """Whether every pair has ``s > 0`` at displacements ``u`` [n, dim]."""

@@ -223,7 +223,11 @@ class AMGSolver(LinearSolver):
 
         A = sp.csr_matrix(A)
         t0 = time.perf_counter()
-        if self._ml is None or self._age >= self.rebuild_every or self._ml.levels[0].A.shape != A.shape:
+        if (
+            self._ml is None
+            or self._age >= self.rebuild_every
+            or self._ml.levels[0].A.shape != A.shape
+        ):
             B = near_nullspace if near_nullspace is not None else np.ones((A.shape[0], 1))
             self._ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="symmetric")
             self._age = 0
@@ -296,7 +300,9 @@ SOLVERS: dict[str, Callable[..., LinearSolver]] = {
 }
 
 
-def make_linear_solver(spec: str | tuple[str, dict[str, Any]] | LinearSolver = "auto") -> LinearSolver:
+def make_linear_solver(
+    spec: str | tuple[str, dict[str, Any]] | LinearSolver = "auto",
+) -> LinearSolver:
     """Make a linear solver from a name or a ``(name, {options})`` pair.
 
     Raises

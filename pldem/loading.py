@@ -254,17 +254,23 @@ class LoadHistoryRunner:
             )
             ratio = resp.s[idx] / s_d[idx]
             self.removals.extend(
-                Removal(new.step, int(b), int(self.model.pairs.i[b]), int(self.model.pairs.j[b]),
-                        new.load_factor, float(q))
+                Removal(
+                    new.step,
+                    int(b),
+                    int(self.model.pairs.i[b]),
+                    int(self.model.pairs.j[b]),
+                    new.load_factor,
+                    float(q),
+                )
                 for b, q in zip(idx, ratio)
             )
             broken += idx.size
             rounds += 1
             state = new
 
-    def steps(self, callback: Callable[[str, dict], None] | None = None) -> Iterator[
-        tuple[StepRecord, State]
-    ]:
+    def steps(
+        self, callback: Callable[[str, dict], None] | None = None
+    ) -> Iterator[tuple[StepRecord, State]]:
         """Advance through the targets, yielding ``(record, state)`` per converged state."""
         self._forces(self.state)
         for target in self.targets:
@@ -288,9 +294,7 @@ class LoadHistoryRunner:
                     continue
                 new = rep.state
                 new.step = self.state.step + 1
-                new.external_work = self.state.external_work + self._work_increment(
-                    self.state, new
-                )
+                new.external_work = self.state.external_work + self._work_increment(self.state, new)
                 new.extra["released"] = float(self.state.extra.get("released", 0.0))
                 iterations, rounds, broken = rep.iterations, 0, 0
                 if self.fracture.enabled:

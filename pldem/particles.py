@@ -106,7 +106,9 @@ def lattice_offsets(arrangement: str) -> tuple[Array, float]:
     if arrangement == "fcc":
         h = 1.0 / np.sqrt(2.0)
         return np.array([[h, h, 0.0], [h, 0.0, h], [0.0, h, h]]), 1.0 / np.sqrt(2.0)
-    raise ValueError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(ARRANGEMENTS)}")
+    raise ValueError(
+        f"unknown arrangement {arrangement!r}; choose one of {', '.join(ARRANGEMENTS)}"
+    )
 
 
 def lattice_box(
