@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import brentq, root
 
 from .pair_laws import lj_force, lj_peak_force, peak_ratio
@@ -274,3 +274,288 @@ def calibrate(
         spacing=float(spacing),
         horizon=float(horizon),
     )
+
+
+# --------------------------------------------------------------------------------------
+# Effective elasticity of any lattice and horizon (2D and 3D, anisotropic)
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LatticeElasticity:
+    """Homogenised linear elasticity of a lattice of pair springs.
+
+    Attributes
+    ----------
+    tensor : ndarray, shape [dim, dim, dim, dim]
+        Elasticity tensor ``C_ijkl`` (MPa).
+    voigt : ndarray, shape [3, 3] (2D) or [6, 6] (3D)
+        Voigt matrix of ``tensor`` (MPa).
+    youngs_moduli : ndarray, shape [dim]
+        Young's modulus for uniaxial stress along each axis (MPa; plane stress in 2D).
+    poisson_ratios : ndarray, shape [dim]
+        ``nu_a = -eps_{a+1} / eps_a`` under uniaxial stress along axis ``a`` (-).
+    constrained_moduli : ndarray, shape [dim]
+        ``C_aaaa`` (MPa): the modulus of a plane longitudinal wave along ``a``
+        (``c_L = sqrt(C_aaaa / rho)``).
+    shear_modulus : float
+        ``C_xyxy`` (MPa).
+    anisotropy : float
+        Zener ratio ``2 C_66 / (C_11 - C_12)``; 1 for an isotropic lattice.
+    """
+
+    tensor: Array
+    voigt: Array
+    youngs_moduli: Array
+    poisson_ratios: Array
+    constrained_moduli: Array
+    shear_modulus: float
+    anisotropy: float
+
+    @property
+    def isotropic(self) -> bool:
+        """Whether the tensor is isotropic (Zener ratio 1 to 1e-9)."""
+        return bool(abs(self.anisotropy - 1.0) < 1e-9)
+
+
+def lattice_elasticity(
+    arrangement: str,
+    spacing: float,
+    horizon: float = 5.0,
+    K0: float = 1.0,
+    thickness: float = 1.0,
+) -> LatticeElasticity:
+    """Effective elasticity of ``arrangement`` with pair stiffness ``K0`` (N/mm).
+
+    Central pair forces obey the Cauchy relations (``C_1122 = C_1212``), so the
+    Poisson ratio depends on the lattice and horizon only: exactly 1/3 for the
+    triangular lattice (isotropic, plane stress), 1/4 for an isotropic 3D
+    assembly; the square, simple cubic and fcc lattices are cubic-anisotropic
+    and their values along the axes are computed, not assumed.
+
+    Parameters
+    ----------
+    arrangement : str
+        Lattice name (see :data:`pldem.particles.ARRANGEMENTS`).
+    spacing : float
+        Nearest spacing (mm).
+    horizon : float
+        Horizon in mean radii (radius ``spacing / 2``).
+    K0 : float
+        Pair stiffness (N/mm); every modulus is proportional to it.
+    thickness : float
+        Plate thickness for 2D lattices (mm).
+    """
+    offsets = neighbour_offsets(arrangement, spacing, horizon)
+    if offsets.shape[0] == 0:
+        raise ValueError(f"horizon {horizon!r} mean radii contains no neighbour")
+    C = elasticity_tensor(offsets, K0, site_volume(arrangement, spacing, thickness))
+    dim = C.shape[0]
+    per_axis = [elastic_constants(C, a) for a in range(dim)]
+    return LatticeElasticity(
+        tensor=C,
+        voigt=voigt(C),
+        youngs_moduli=np.array([e.youngs_modulus for e in per_axis]),
+        poisson_ratios=np.array([e.poisson_ratio for e in per_axis]),
+        constrained_moduli=np.array([e.constrained_modulus for e in per_axis]),
+        shear_modulus=float(voigt(C)[-1, -1]),
+        anisotropy=per_axis[0].anisotropy,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Fracture energy
+# --------------------------------------------------------------------------------------
+#
+# Derivation (documented in docs/verification.md and docs of fracture_energy_ratio).
+# A bond of reference length L has R = L ec / (rho - 1), rho = s_d / R (Eq. 13).  It is
+# removed when s reaches s_d; its energy then, Phi(s_d) - Phi(R), is what the run books
+# as ``dissipated``.  With q = (R/s_d)^n = (n+1)/(2n+1):
+#
+#     w(L) = D [q^2 - 2 q + 1] = D (1 - q)^2 = K0 R^2 / (2 n^2) * n^2 / (2n+1)^2
+#          = K0 L^2 ec^2 / (2 (2n+1)^2 (rho-1)^2)                              (N mm)
+#
+# (only the work of the cohesive law up to its peak: the softening branch beyond s_d is
+# never travelled, because the breaking rule removes the bond there, and the granular
+# contact law that takes over is inactive in tension).  A plane with unit normal N is
+# crossed, per unit area, by |d.N| / V bonds of every offset d (V = volume per site, area
+# x thickness in 2D), counting each bond once over the half of the offsets with d.N > 0:
+#
+#     G_c = (1 / (2 V)) sum_b |d_b . N| w(L_b)                                 (N/mm)
+#
+# It is the energy to separate two half-lattices, independent of where the plane lies
+# between lattice planes, and of the thickness (K0 is proportional to it).  With ec fixed
+# by f_t, G_c is proportional to the spacing: a lattice calibrated to f_t gets more
+# brittle as it is refined (l_ch = E G_c / f_t^2 is a fixed number of spacings).
+
+
+def bond_break_energy(length: ArrayLike, K0: float, critical_strain: float, n: float) -> Array:
+    """Energy ``Phi(s_d) - Phi(R)`` (N mm) stored in a bond of length ``length`` [m] at breaking.
+
+    Equals ``K0 R^2 / (2 (2n+1)^2)`` with ``R = L ec / (s_d/R - 1)``.
+    """
+    R = np.asarray(length, dtype=float) * critical_strain / (peak_ratio(n) - 1.0)
+    return K0 * R**2 / (2.0 * (2.0 * n + 1.0) ** 2)
+
+
+def fracture_energy_ratio(
+    offsets: Array, volume: float, n: float, normal: ArrayLike | None = None
+) -> float:
+    """Return the dimensionless ``G_c / (K0 critical_strain^2)`` of a lattice.
+
+    Parameters
+    ----------
+    offsets : ndarray, shape [k, dim]
+        Neighbour offsets of a bulk site (mm), e.g. :func:`neighbour_offsets`.
+    volume : float
+        Volume per site (mm^3).
+    n : float
+        Exponent of Eq. 11.
+    normal : array_like, shape [dim], optional
+        Crack-plane normal, any length (default the y axis).
+
+    Returns
+    -------
+    float
+        ``G_c / (K0 ec^2)``: ``G_c`` in N/mm for ``K0`` in N/mm.
+    """
+    dim = offsets.shape[1]
+    N = np.zeros(dim) if normal is None else np.asarray(normal, dtype=float)
+    if normal is None:
+        N[1] = 1.0
+    N = N / np.linalg.norm(N)
+    L = np.linalg.norm(offsets, axis=1)
+    w = bond_break_energy(L, 1.0, 1.0, n)
+    return float(np.sum(np.abs(offsets @ N) * w) / (2.0 * volume))
+
+
+@dataclass(frozen=True)
+class FractureProperties:
+    """Fracture quantities implied by a calibrated lattice.
+
+    Attributes
+    ----------
+    youngs_modulus : float
+        E (MPa).
+    tensile_strength : float
+        f_t (MPa), uniaxial-stress strength of the uniform lattice.
+    fracture_energy : float
+        G_c (N/mm; 1 N/mm = 1000 J/m^2), energy to separate a unit area of lattice.
+    toughness : float
+        K_Ic = sqrt(E G_c) (MPa sqrt(mm)), plane stress.
+    characteristic_length : float
+        Hillerborg's l_ch = E G_c / f_t^2 (mm).
+    spacing : float
+        Lattice spacing (mm), for ``l_ch / spacing``.
+    """
+
+    youngs_modulus: float
+    tensile_strength: float
+    fracture_energy: float
+    toughness: float
+    characteristic_length: float
+    spacing: float
+
+    def as_dict(self) -> dict[str, float]:
+        """Plain dict for printing and JSON output."""
+        return dict(self.__dict__)
+
+
+def _unit_normal(dim: int, axis: int) -> Array:
+    N = np.zeros(dim)
+    N[axis] = 1.0
+    return N
+
+
+def fracture_properties(cal: Calibration, thickness: float = 1.0) -> FractureProperties:
+    """G_c, K_Ic and l_ch implied by a :class:`Calibration` (crack plane normal to its axis).
+
+    Parameters
+    ----------
+    cal : Calibration
+        From :func:`calibrate` or :func:`calibrate_fracture_energy`.
+    thickness : float
+        The thickness (mm) the calibration was made with (``K0`` is proportional to it).
+    """
+    offsets = neighbour_offsets(cal.arrangement, cal.spacing, cal.horizon)
+    volume = site_volume(cal.arrangement, cal.spacing, thickness)
+    axis = _calibration_axis(cal, offsets, volume)
+    ratio = fracture_energy_ratio(offsets, volume, cal.n, _unit_normal(offsets.shape[1], axis))
+    Gc = ratio * cal.K0 * cal.critical_strain**2
+    E, ft = cal.youngs_modulus, cal.tensile_strength
+    return FractureProperties(
+        youngs_modulus=float(E),
+        tensile_strength=float(ft),
+        fracture_energy=float(Gc),
+        toughness=float(np.sqrt(E * Gc)),
+        characteristic_length=float(E * Gc / ft**2),
+        spacing=cal.spacing,
+    )
+
+
+def _calibration_axis(cal: Calibration, offsets: Array, volume: float) -> int:
+    """The loading axis a :class:`Calibration` was made for (it does not store it).
+
+    Recovered as the axis whose lattice Young's modulus matches ``E / K0``; for
+    lattices with equal axes (all shipped ones) every axis matches and 0 is returned.
+    """
+    C = elasticity_tensor(offsets, cal.K0, volume)
+    E_axes = [elastic_constants(C, a).youngs_modulus for a in range(C.shape[0])]
+    errs = [abs(e - cal.youngs_modulus) / cal.youngs_modulus for e in E_axes]
+    return int(np.argmin(errs))
+
+
+def calibrate_fracture_energy(
+    youngs_modulus: float,
+    fracture_energy: float,
+    arrangement: str,
+    spacing: float,
+    horizon: float = 5.0,
+    n: float = 2.0,
+    thickness: float = 1.0,
+    axis: int = 0,
+) -> Calibration:
+    """Fit ``K0`` to ``E`` and the peak stretch to a fracture energy ``G_c`` (N/mm).
+
+    ``G_c = ratio * K0 * ec^2`` (:func:`fracture_energy_ratio`, crack plane
+    normal to ``axis``) gives the critical bond strain; the tensile strength it
+    implies is then the lattice's uniaxial strength for that strain, and the
+    returned :class:`Calibration` is exactly ``calibrate(E, f_t_implied, ...)``.
+
+    Parameters
+    ----------
+    youngs_modulus : float
+        Target Young's modulus (MPa).
+    fracture_energy : float
+        Target fracture energy G_c (N/mm).
+    arrangement, spacing, horizon, n, thickness, axis
+        As in :func:`calibrate`.
+    """
+    for name, value in (
+        ("youngs_modulus", youngs_modulus),
+        ("fracture_energy", fracture_energy),
+        ("spacing", spacing),
+        ("horizon", horizon),
+        ("thickness", thickness),
+    ):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive number, got {value!r}")
+    offsets = neighbour_offsets(arrangement, spacing, horizon)
+    if offsets.shape[0] == 0:
+        raise ValueError(f"horizon {horizon!r} mean radii contains no neighbour")
+    volume = site_volume(arrangement, spacing, thickness)
+    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
+    if not np.isfinite(unit.youngs_modulus) or unit.youngs_modulus <= 0:
+        raise ValueError(
+            f"horizon {horizon!r} mean radii gives a lattice without stiffness; increase it"
+        )
+    K0 = youngs_modulus / unit.youngs_modulus
+    g = fracture_energy_ratio(offsets, volume, n, _unit_normal(offsets.shape[1], axis))
+    ec = float(np.sqrt(fracture_energy / (K0 * g)))
+    if not ec < peak_ratio(n) - 1.0:
+        raise ValueError(
+            f"fracture_energy {fracture_energy!r} is too high for E {youngs_modulus!r} at "
+            f"spacing {spacing!r}: bonds would need a peak strain {ec:.3g}"
+        )
+    ft = uniaxial_strength_ratio(offsets, volume, n, axis) * K0 * ec
+    return calibrate(youngs_modulus, ft, arrangement, spacing, horizon, n, thickness, axis)

@@ -97,13 +97,70 @@ class LinearSolver:
         return self.name
 
 
+def preconditioned_cg(
+    A: sp.spmatrix, b: Array, precondition: Callable[[Array], Array], rtol: float, maxiter: int
+) -> tuple[Array, int, bool]:
+    """Conjugate gradients preconditioned by ``precondition``; stops on negative curvature.
+
+    Returns ``(x, iterations, converged)``.
+    """
+    x = np.zeros_like(b)
+    r = b.copy()
+    bnorm = float(np.linalg.norm(b))
+    if bnorm == 0.0:
+        return x, 0, True
+    z = precondition(r)
+    p = z.copy()
+    rz = float(r @ z)
+    for k in range(1, maxiter + 1):
+        Ap = A @ p
+        curvature = float(p @ Ap)
+        if curvature <= 0.0:  # not positive definite along p: let the caller refactor
+            return x, k, False
+        alpha = rz / curvature
+        x += alpha * p
+        r -= alpha * Ap
+        if np.linalg.norm(r) <= rtol * bnorm:
+            return x, k, True
+        z = precondition(r)
+        rz_new = float(r @ z)
+        p = z + (rz_new / rz) * p
+        rz = rz_new
+    return x, maxiter, False
+
+
 class CholmodSolver(LinearSolver):
-    """CHOLMOD Cholesky: symbolic analysis once per pattern, numeric refactor in place."""
+    """CHOLMOD Cholesky: symbolic analysis once per pattern, numeric refactor in place.
+
+    Parameters
+    ----------
+    ordering : str
+        Fill-reducing ordering (``"nesdis"``: CHOLMOD's nested dissection on METIS).
+    mode : {"supernodal", "simplicial", "auto"}
+    reuse : bool
+        Before refactorising, try conjugate gradients preconditioned by the last
+        factor (tangents change little between Newton iterations and bond
+        removals); refactorise only when that stops paying, i.e. when CG would
+        need more iterations than a factorisation costs in solves.
+    reuse_rtol : float
+        Relative residual at which a reused-factor CG solve is accepted.
+    """
 
     name = "cholmod"
 
-    def __init__(self, ordering: str = "nesdis", mode: str = "supernodal") -> None:
+    def __init__(
+        self,
+        ordering: str = "nesdis",
+        mode: str = "supernodal",
+        reuse: bool = True,
+        reuse_rtol: float = 1e-11,
+    ) -> None:
         super().__init__()
+        self.reuse = bool(reuse)
+        self.reuse_rtol = float(reuse_rtol)
+        self._last_factor_time = 0.0
+        self._last_solve_time = 0.0
+        self.stats["reused"] = 0
         from sksparse import cholmod
 
         choices = ("natural", "amd", "metis", "nesdis", "colamd", "default", "best")
@@ -145,16 +202,39 @@ class CholmodSolver(LinearSolver):
             except self._cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefiniteError(str(exc)) from exc
         self.stats["factorizations"] += 1
-        self.stats["factor_time"] += time.perf_counter() - t0
+        self._last_factor_time = time.perf_counter() - t0
+        self.stats["factor_time"] += self._last_factor_time
         self.factor = self._factor
         return self._factor
 
+    def _try_reuse(self, A: sp.csc_matrix, b: Array) -> Array | None:
+        """CG preconditioned by the last factor; None when it does not pay."""
+        if not (self.reuse and self.factor is not None and self._same_pattern(A)):
+            return None
+        # iterations affordable before a refactorisation would have been cheaper
+        budget = int(self._last_factor_time / max(self._last_solve_time, 1e-9) * 0.5)
+        budget = max(2, min(budget, 60))
+        t0 = time.perf_counter()
+        x, its, ok = preconditioned_cg(A, b, self.factor.solve_A, self.reuse_rtol, budget)
+        self.stats["solve_time"] += time.perf_counter() - t0
+        self.stats["iterations"] += its
+        if ok:
+            self.stats["reused"] += 1
+            self.stats["solves"] += 1
+            return x
+        return None
+
     def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+        A = sp.csc_matrix(A)
+        x = self._try_reuse(A, b)
+        if x is not None:
+            return x
         factor = self.factorize(A)
         t0 = time.perf_counter()
         x = factor.solve_A(b)
+        self._last_solve_time = time.perf_counter() - t0
         self.stats["solves"] += 1
-        self.stats["solve_time"] += time.perf_counter() - t0
+        self.stats["solve_time"] += self._last_solve_time
         return np.asarray(x).ravel()
 
     def describe(self) -> str:

@@ -51,11 +51,14 @@ class State:
 
 
 def initial_state(model: Model) -> State:
-    """Undeformed state with every bond of the pair table intact."""
+    """Undeformed state with every bond of the pair table intact.
+
+    Pieces that pre-cracks already cut free of every support are tagged and
+    deactivated from the start.
+    """
+    from .fracture import find_fragments  # fracture imports model; keep state light
+
     n = model.particles.count
-    return State(
-        u=np.zeros((n, model.dim)),
-        intact=model.pairs.bonded.copy(),
-        active=np.ones(n, dtype=bool),
-        fragment=np.zeros(n, dtype=np.int64),
-    )
+    intact = model.pairs.bonded.copy()
+    fragment, active = find_fragments(model, intact)
+    return State(u=np.zeros((n, model.dim)), intact=intact, active=active, fragment=fragment)

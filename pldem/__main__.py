@@ -1,0 +1,7 @@
+"""``python -m pldem ...``: the same as the ``pldem`` script."""
+
+import sys
+
+from pldem.cli import main
+
+sys.exit(main())

@@ -1,0 +1,65 @@
+"""Command-line interface: ``pldem <command> [options]``.
+
+Contract
+--------
+:func:`main` dispatches to ``pldem.cli.<command>.main(argv) -> int`` and
+returns its exit code.  Command modules are imported only when chosen, so
+``pldem --help`` is fast and a command whose module is missing (or cannot be
+imported) fails with one ``pldem: error:`` line and exit code 2 instead of a
+traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+COMMANDS: dict[str, str] = {
+    "run": "run a case: solve the load history and write the output directory",
+    "info": "validate a case and describe the model it builds, without solving",
+    "plot": "plot the force-displacement curve of an output directory",
+    "calibrate": "fit the pair-law constants to a material and lattice",
+}
+
+
+def _parser() -> argparse.ArgumentParser:
+    from .. import __version__
+
+    listing = "\n".join(f"  {name:<10} {text}" for name, text in COMMANDS.items())
+    p = argparse.ArgumentParser(
+        prog="pldem",
+        description="Implicit quasi-static potential-based particle method for failure of solids.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog=f"commands:\n{listing}\n\nRun `pldem <command> --help` for a command's options.",
+    )
+    p.add_argument("--version", action="version", version=f"pldem {__version__}")
+    p.add_argument("command", metavar="command", choices=list(COMMANDS), help="one of: %(choices)s")
+    p.add_argument("args", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pldem`` script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = _parser()
+    try:
+        ns = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return int(exc.code or 0) if isinstance(exc.code, int) else 2
+    module_name = f"{__name__}.{ns.command}"
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        if isinstance(exc, ModuleNotFoundError) and exc.name == module_name:
+            reason = "is not available in this installation"
+        else:
+            reason = f"cannot be loaded ({exc})"
+        print(f"pldem: error: command {ns.command!r} {reason}", file=sys.stderr)
+        return 2
+    return int(module.main(ns.args) or 0)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,208 @@
+"""``pldem calibrate``: pair-law constants and implied material constants of a lattice.
+
+Usage::
+
+    pldem calibrate --E 2e4 --ft 5 --lattice square --spacing 1 --horizon 5
+    pldem calibrate --E 2e4 --Gc 0.05 --lattice triangular --spacing 0.5
+    python -m pldem.cli.calibrate --E 2e4 --ft 5 --nu 0.2      # warns: nu is fixed
+
+Exactly one of ``--ft`` (tensile strength, MPa) and ``--Gc`` (fracture energy,
+N/mm) fixes the breaking point; the other is reported as implied, with
+``K_Ic = sqrt(E G_c)`` and ``l_ch = E G_c / f_t^2``.  Central pair forces fix the
+Poisson ratio: a ``--nu`` that differs from the lattice value is reported on a
+``warning:`` line, never silently ignored.
+
+Errors (bad or missing values) print ``pldem: error: <one line>`` on stderr and
+return 2, without a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+from ..calibration import (
+    calibrate,
+    calibrate_fracture_energy,
+    fracture_properties,
+    lattice_elasticity,
+)
+from ..pair_laws import peak_ratio
+from ..particles import ARRANGEMENTS
+
+AXES = {"x": 0, "y": 1, "z": 2}
+# relative difference below which a requested nu is taken to agree with the lattice
+NU_TOLERANCE = 1e-3
+_OPTION_NAMES = {
+    "tensile_strength": "--ft",
+    "fracture_energy": "--Gc",
+    "youngs_modulus": "--E",
+    "horizon": "--horizon",
+    "spacing": "--spacing",
+}
+
+
+class UsageError(Exception):
+    """Bad command line: the message is one line naming the option and value."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # argparse would print usage and exit
+        raise UsageError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``pldem calibrate``."""
+    p = _Parser(
+        prog="pldem calibrate",
+        description="Calibrate the Lennard-Jones-like pair law of a lattice from E and "
+        "f_t or G_c, and report what the lattice then implies.",
+    )
+    p.add_argument("--E", type=float, required=True, help="Young's modulus (MPa)")
+    p.add_argument("--ft", type=float, help="tensile strength (MPa)")
+    p.add_argument("--Gc", type=float, help="fracture energy (N/mm = 1000 J/m^2)")
+    p.add_argument("--lattice", default="square", help=f"one of {', '.join(ARRANGEMENTS)}")
+    p.add_argument("--spacing", type=float, default=1.0, help="nearest spacing (mm)")
+    p.add_argument("--horizon", type=float, default=5.0, help="horizon in mean radii")
+    p.add_argument("--n", type=float, default=2.0, help="exponent of the pair law (Eq. 11)")
+    p.add_argument("--thickness", type=float, default=1.0, help="2D plate thickness (mm)")
+    p.add_argument("--nu", type=float, help="desired Poisson ratio (checked, not fitted)")
+    p.add_argument("--axis", default="x", help="loading axis x|y|z (anisotropic lattices)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    return p
+
+
+def _positive(name: str, value: float | None) -> None:
+    if value is not None and not (math.isfinite(value) and value > 0):
+        raise UsageError(f"{name} must be a positive number, got {value!r}")
+
+
+def _check(args: argparse.Namespace) -> int:
+    """Validate the parsed options; return the axis number."""
+    if args.lattice not in ARRANGEMENTS:
+        raise UsageError(
+            f"--lattice {args.lattice!r} is not a lattice; choose one of {', '.join(ARRANGEMENTS)}"
+        )
+    for name in ("E", "ft", "Gc", "spacing", "horizon", "n", "thickness"):
+        _positive(f"--{name}", getattr(args, name))
+    if (args.ft is None) == (args.Gc is None):
+        if args.ft is None:
+            raise UsageError("give the breaking point: --ft (MPa) or --Gc (N/mm)")
+        raise UsageError(
+            f"--ft {args.ft!r} and --Gc {args.Gc!r} both given; the lattice fixes one from the "
+            "other, pass only one"
+        )
+    if args.nu is not None and not (math.isfinite(args.nu) and -1.0 < args.nu < 0.5):
+        raise UsageError(f"--nu must be in (-1, 0.5), got {args.nu!r}")
+    dim = 3 if args.lattice in ("simple_cubic", "fcc") else 2
+    if args.axis not in AXES or AXES[args.axis] >= dim:
+        raise UsageError(f"--axis {args.axis!r} is not an axis of a {dim}D lattice")
+    return AXES[args.axis]
+
+
+def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[str], dict]:
+    """Rows ``(quantity, value, unit)``, warning lines and a JSON-able dict."""
+    axis = _check(args)
+    try:
+        if args.ft is not None:
+            cal = calibrate(
+                args.E, args.ft, args.lattice, args.spacing, args.horizon, args.n,
+                args.thickness, axis,
+            )  # fmt: skip
+        else:
+            cal = calibrate_fracture_energy(
+                args.E, args.Gc, args.lattice, args.spacing, args.horizon, args.n,
+                args.thickness, axis,
+            )  # fmt: skip
+    except ValueError as exc:
+        # name the command-line options rather than the API parameters
+        message = str(exc).splitlines()[0]
+        for api, option in _OPTION_NAMES.items():
+            message = message.replace(api, option)
+        raise UsageError(message) from None
+    fp = fracture_properties(cal, args.thickness)
+    el = lattice_elasticity(args.lattice, args.spacing, args.horizon, cal.K0, args.thickness)
+    R_nn = args.spacing * cal.critical_strain / (peak_ratio(cal.n) - 1.0)
+    implied_ft = " (implied)" if args.ft is None else ""
+    implied_gc = " (implied)" if args.Gc is None else ""
+    rows = [
+        ("lattice", cal.arrangement, ""),
+        ("spacing", f"{cal.spacing:.6g}", "mm"),
+        ("horizon", f"{cal.horizon:.6g}", "mean radii"),
+        ("neighbours per particle", f"{cal.bonds_per_particle}", ""),
+        ("K0 (pair stiffness)", f"{cal.K0:.6g}", "N/mm"),
+        ("n (exponent)", f"{cal.n:.6g}", ""),
+        ("critical bond strain", f"{cal.critical_strain:.6g}", ""),
+        ("R (nearest bond)", f"{R_nn:.6g}", "mm"),
+        ("peak force (nearest bond)", f"{cal.peak_force_nearest:.6g}", "N"),
+        ("E (uniaxial stress)", f"{cal.youngs_modulus:.6g}", "MPa"),
+        ("nu (lattice)", f"{cal.poisson_ratio:.6g}", ""),
+        ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
+        ("shear modulus C_xyxy", f"{el.shear_modulus:.6g}", "MPa"),
+        ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
+        ("f_t" + implied_ft, f"{fp.tensile_strength:.6g}", "MPa"),
+        ("G_c" + implied_gc, f"{fp.fracture_energy:.6g}", "N/mm"),
+        ("K_Ic = sqrt(E G_c)", f"{fp.toughness:.6g}", "MPa mm^0.5"),
+        ("l_ch = E G_c / f_t^2", f"{fp.characteristic_length:.6g}", "mm"),
+        ("l_ch / spacing", f"{fp.characteristic_length / cal.spacing:.6g}", ""),
+    ]
+    warnings = []
+    if args.nu is not None:
+        lattice_nu = cal.poisson_ratio
+        if abs(args.nu - lattice_nu) > NU_TOLERANCE * max(abs(lattice_nu), 1e-12):
+            warnings.append(
+                f"warning: --nu {args.nu:g} ignored: central pair forces fix the Poisson ratio of "
+                f"the {cal.arrangement} lattice (horizon {cal.horizon:g}) at {lattice_nu:.6g}"
+            )
+    if not el.isotropic:
+        warnings.append(
+            f"note: the {cal.arrangement} lattice is anisotropic (Zener ratio "
+            f"{el.anisotropy:.4g}); E and nu are for loading along {args.axis}"
+        )
+    data = {**cal.as_dict(), **fp.as_dict(), "shear_modulus": el.shear_modulus}
+    data["warnings"] = warnings
+    return rows, warnings, data
+
+
+def _print_table(rows: list[tuple[str, str, str]]) -> None:
+    try:
+        from rich.console import Console
+        from rich.table import Table
+    except ImportError:  # rich is a dependency, but keep the command usable without it
+        width = max(len(r[0]) for r in rows)
+        for q, v, u in rows:
+            print(f"{q:<{width}}  {v:>14}  {u}")
+        return
+    table = Table(title="pldem calibrate")
+    table.add_column("quantity")
+    table.add_column("value", justify="right")
+    table.add_column("unit")
+    for r in rows:
+        table.add_row(*r)
+    Console(width=100).print(table)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``pldem calibrate`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+        rows, warnings, data = compute(args)
+    except UsageError as exc:
+        print(f"pldem: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    if args.json:
+        print(json.dumps(data, indent=2))
+    else:
+        _print_table(rows)
+    for line in warnings:
+        print(line, file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,362 @@
+"""Files of a run's output directory, each written atomically.
+
+Contract
+--------
+The output directory of ``pldem run`` holds (see ``docs/output.md``)::
+
+    case.toml               the case text as run
+    run.log                 log of the run (case, solver, every step, stop reason)
+    history.csv             one row per converged state, step 0 (undeformed) first
+    removals.csv            one row per removed bond
+    force_displacement.png  reaction against displacement of the loaded set
+    result.pvd              ParaView collection, timestep = load factor
+    vtu/step_NNNNN.vtu      particles (vertex cells) and intact bonds (line cells)
+    checkpoint.npz          resume point (:mod:`pldem.checkpoint`)
+
+Every file is written through :func:`atomic_path`: into a temporary file in
+the same directory, flushed and fsync'ed, then moved over the target with
+:func:`os.replace`.  A reader (ParaView, ``pldem plot``, a crash) therefore
+sees either the previous complete file or the new complete file, never a torn
+one.  Floats go to CSV with ``repr`` (shortest exact round-trip), so a file
+written twice from the same numbers is byte-identical.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import csv
+import io
+import logging
+import os
+import tempfile
+import time
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .assembly import internal_force, pair_response
+from .loading import Removal
+from .model import Model
+from .state import State
+from .stress import particle_stress, voigt_components
+
+Array = NDArray[np.float64]
+
+HISTORY_LEAD = (
+    "step",
+    "load_factor",
+    "displacement",
+    "reaction",
+    "newton_iterations",
+    "broken_bonds",
+    "energy",
+)
+"""First columns of ``history.csv``; the rest of :meth:`StepRecord.row` follows."""
+
+REMOVAL_COLUMNS = ("step", "bond", "i", "j", "load_factor", "stretch_ratio")
+VTU_DIR = "vtu"
+
+
+# -- atomic writes --------------------------------------------------------------
+def _fsync_dir(directory: Path) -> None:
+    """Make the rename durable (best effort: not every platform opens directories)."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike, suffix: str = "") -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on success fsync it and move it there.
+
+    The body writes the temporary file by name (for writers that want a path,
+    such as meshio); on an exception the temporary file is removed and the
+    target is left untouched.
+    """
+    target = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix + ".tmp", dir=target.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        yield tmp_path
+        with open(tmp_path, "rb+") as fh:
+            os.fsync(fh.fileno())
+        # mkstemp creates 0600 files; give outputs the usual umask-derived mode
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_path, 0o666 & ~umask)
+        os.replace(tmp_path, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp_path.unlink()
+        raise
+    _fsync_dir(target.parent)
+
+
+def atomic_write(path: str | os.PathLike, data: str | bytes) -> None:
+    """Write ``data`` (text as UTF-8) to ``path`` atomically."""
+    raw = data.encode("utf-8") if isinstance(data, str) else data
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(raw)
+            fh.flush()
+
+
+# -- CSV ------------------------------------------------------------------------
+def _cell(value: object) -> str:
+    if isinstance(value, (bool, np.bool_)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    return str(value)
+
+
+def history_columns(row: Mapping[str, object]) -> list[str]:
+    """Column order of ``history.csv`` for rows like ``row``: :data:`HISTORY_LEAD` first."""
+    return list(HISTORY_LEAD) + [k for k in row if k not in HISTORY_LEAD]
+
+
+def csv_text(rows: Sequence[Mapping[str, object]], columns: Sequence[str]) -> str:
+    """CSV text (header + rows); floats with ``repr`` so values round-trip exactly."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(columns)
+    for row in rows:
+        writer.writerow([_cell(row.get(c, "")) for c in columns])
+    return buf.getvalue()
+
+
+def history_text(rows: Sequence[Mapping[str, object]]) -> str:
+    """``history.csv`` text for :meth:`StepRecord.row` dicts (``[]`` gives the lead header)."""
+    columns = history_columns(rows[0]) if rows else list(HISTORY_LEAD)
+    return csv_text(rows, columns)
+
+
+def removals_text(removals: Sequence[Removal]) -> str:
+    """``removals.csv`` text, one row per removed bond."""
+    rows = [{c: getattr(r, c) for c in REMOVAL_COLUMNS} for r in removals]
+    return csv_text(rows, REMOVAL_COLUMNS)
+
+
+def read_csv_columns(path: str | os.PathLike) -> dict[str, Array]:
+    """Read a numeric CSV (``history.csv``, ``removals.csv``) into float columns [rows]."""
+    with open(path, newline="") as fh:
+        reader = csv.reader(fh)
+        try:
+            header = next(reader)
+        except StopIteration:
+            return {}
+        data = [row for row in reader if row]
+    values = np.array(data, dtype=float).reshape(len(data), len(header))
+    return {name: values[:, k] for k, name in enumerate(header)}
+
+
+# -- VTU / PVD ------------------------------------------------------------------
+def vtu_name(step: int) -> str:
+    """Path of a step's VTU file relative to the output directory."""
+    return f"{VTU_DIR}/step_{step:05d}.vtu"
+
+
+def _pad3(a: Array) -> Array:
+    """Pad vectors [n, dim] to [n, 3] (ParaView wants 3-component vectors)."""
+    out = np.zeros((a.shape[0], 3))
+    out[:, : a.shape[1]] = a
+    return out
+
+
+def _response_and_force(model: Model, state: State):
+    resp = state.extra.get("response")
+    f = state.extra.get("internal_force")
+    if resp is None or f is None:
+        resp = pair_response(model, state.u, state.intact)
+        f = internal_force(model, resp)
+    return resp, np.asarray(f).reshape(model.particles.count, model.dim)
+
+
+def particle_damage(model: Model, intact: NDArray[np.bool_]) -> Array:
+    """Fraction [n] of each particle's initially bonded pairs that are broken (0..1)."""
+    n = model.particles.count
+    pairs = model.pairs
+    bonded = pairs.bonded.astype(float)
+    broken = (pairs.bonded & ~intact).astype(float)
+    total = np.bincount(pairs.i, bonded, n) + np.bincount(pairs.j, bonded, n)
+    lost = np.bincount(pairs.i, broken, n) + np.bincount(pairs.j, broken, n)
+    return np.divide(lost, total, out=np.zeros(n), where=total > 0)
+
+
+def state_mesh(model: Model, state: State):
+    """The :class:`meshio.Mesh` of a state (all arrays built without Python loops).
+
+    Points are the current positions ``X + u`` padded to 3D (mm).  Cell blocks:
+    ``vertex`` (one per particle) and ``line`` (one per intact bond).  Point
+    data: ``displacement`` [n, 3] (mm), ``force`` [n, 3] (internal force, N),
+    ``reaction`` [n, 3] (internal force on prescribed DOFs, 0 elsewhere, N),
+    ``damage`` [n], ``fragment`` [n] (int), ``active`` [n] (int), ``radius``
+    [n] (mm) and ``stress_<ij>`` [n] (virial stress, MPa).  Cell data:
+    ``stretch_ratio`` (``s / s_d``) and ``force`` (pair force, N) on lines,
+    zeros on vertices (meshio needs a value per cell of every block).
+    """
+    import meshio
+
+    n, dim = model.particles.count, model.dim
+    resp, f = _response_and_force(model, state)
+    reaction = np.zeros(n * dim)
+    prescribed = model.layout.prescribed
+    reaction[prescribed] = f.reshape(-1)[prescribed]
+    point_data: dict[str, Array] = {
+        "displacement": _pad3(state.u),
+        "force": _pad3(f),
+        "reaction": _pad3(reaction.reshape(n, dim)),
+        "damage": particle_damage(model, state.intact),
+        "fragment": np.asarray(state.fragment, dtype=np.int64),
+        "active": state.active.astype(np.int64),
+        "radius": np.asarray(model.particles.radii, dtype=float),
+    }
+    for name, values in voigt_components(particle_stress(model, resp)).items():
+        point_data[f"stress_{name}"] = values
+    bonds = np.flatnonzero(state.intact)
+    lines = np.stack([model.pairs.i[bonds], model.pairs.j[bonds]], axis=1)
+    cells = [("vertex", np.arange(n, dtype=np.int64)[:, None]), ("line", lines)]
+    cell_data = {
+        "stretch_ratio": [np.zeros(n), resp.s[bonds] / model.constants.s_d[bonds]],
+        "force": [np.zeros(n), resp.F[bonds]],
+    }
+    points = _pad3(model.particles.positions + state.u)
+    return meshio.Mesh(points, cells, point_data=point_data, cell_data=cell_data)
+
+
+def write_vtu(path: str | os.PathLike, mesh) -> None:
+    """Write a mesh as VTU (binary, compressed) atomically."""
+    import meshio
+
+    with atomic_path(path, suffix=".vtu") as tmp:
+        meshio.write(tmp, mesh, file_format="vtu")
+
+
+@dataclass(frozen=True)
+class PvdEntry:
+    """One dataset of ``result.pvd``: step, load factor (the PVD timestep), relative file."""
+
+    step: int
+    load_factor: float
+    file: str
+
+
+def pvd_text(entries: Sequence[PvdEntry]) -> str:
+    """ParaView collection XML listing ``entries`` (timestep = load factor)."""
+    lines = [
+        '<?xml version="1.0"?>',
+        '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+        "  <Collection>",
+    ]
+    lines += [
+        f'    <DataSet timestep="{e.load_factor!r}" group="" part="0" file={quoteattr(e.file)}/>'
+        for e in entries
+    ]
+    lines += ["  </Collection>", "</VTKFile>", ""]
+    return "\n".join(lines)
+
+
+def read_pvd(path: str | os.PathLike) -> list[tuple[float, str]]:
+    """``(timestep, file)`` of every dataset of a PVD file, in file order."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    return [(float(d.get("timestep", "nan")), d.get("file", "")) for d in root.iter("DataSet")]
+
+
+# -- force-displacement plot ----------------------------------------------------
+def plot_force_displacement(
+    history: Mapping[str, Array], path: str | os.PathLike, title: str = ""
+) -> None:
+    """Reaction (N) against displacement (mm) of the loaded set, as a PNG at ``path``.
+
+    Uses matplotlib's object API with the Agg canvas: no pyplot global state,
+    no display needed.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    d = np.asarray(history["displacement"], dtype=float)
+    F = np.asarray(history["reaction"], dtype=float)
+    fig = Figure(figsize=(6.0, 4.2), dpi=120)
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    ax.plot(d, F, "-o", ms=2.5, lw=1.2, color="tab:blue")
+    if F.size:
+        k = int(np.argmax(F))
+        ax.plot(d[k], F[k], "v", color="tab:red", ms=7)
+        ax.annotate(
+            f"peak {F[k]:.4g} N", (d[k], F[k]), textcoords="offset points", xytext=(8, 4)
+        )
+    ax.set_xlabel("displacement (mm)")
+    ax.set_ylabel("reaction (N)")
+    ax.set_title(title or "force-displacement")
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png")
+
+
+# -- run.log --------------------------------------------------------------------
+class AtomicLogHandler(logging.Handler):
+    """Logging handler that keeps the log text and rewrites the file atomically.
+
+    An appended log would be torn at its last line while being written; this
+    one is rewritten on :meth:`flush` (called by the run at every output flush
+    and at the end), so ``run.log`` always ends with a complete line.
+
+    Parameters
+    ----------
+    path : path-like
+        The log file; existing content is kept (a resumed run appends).
+    """
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        super().__init__(logging.INFO)
+        self.path = Path(path)
+        self._chunks: list[str] = []
+        if self.path.exists():
+            old = self.path.read_text(encoding="utf-8", errors="replace")
+            self._chunks.append(old if old.endswith("\n") or not old else old + "\n")
+        self._dirty = True
+        self.setFormatter(
+            logging.Formatter("%(asctime)s %(levelname)-7s %(message)s", "%Y-%m-%d %H:%M:%S")
+        )
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            self._chunks.append(self.format(record) + "\n")
+            self._dirty = True
+        except Exception:  # logging must never break the run
+            self.handleError(record)
+
+    def flush(self) -> None:
+        if not self._dirty:
+            return
+        if len(self._chunks) > 1:  # keep the join linear over a long run
+            self._chunks = ["".join(self._chunks)]
+        atomic_write(self.path, self._chunks[0] if self._chunks else "")
+        self._dirty = False
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.flush()
+        super().close()
+
+
+def elapsed(t0: float) -> str:
+    """Wall time since ``t0`` (``time.perf_counter``) as ``h:mm:ss``."""
+    s = int(time.perf_counter() - t0)
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}"

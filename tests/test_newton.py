@@ -1,0 +1,39 @@
+"""Newton: quadratic convergence, consistent predictor, line search, bad tangents."""
+
+import numpy as np
+
+from _builders import tension_plate
+from pldem import EquilibriumSolver, NewtonOptions, initial_state
+
+
+def test_quadratic_convergence_on_a_nonlinear_step():
+    # one big step to ~70% of the bonds' peak strain: strongly nonlinear (LJ softening)
+    model, cal, _ = tension_plate("triangular", 8.0, 8.0, 1.0, strain=1.0)
+    lam = 0.7 * cal.critical_strain / 1.0
+    solver = EquilibriumSolver(model, "cholmod", NewtonOptions(rtol=1e-13, utol=1e-13))
+    rep = solver.solve(initial_state(model), lam)
+    assert rep.converged, rep.reason
+    r = np.array(rep.residuals)
+    r = r[r > 1e-13]  # above round-off
+    assert r.size >= 3
+    orders = np.log(r[2:] / r[1:-1]) / np.log(r[1:-1] / r[:-2])
+    assert orders.max() > 1.8, (r, orders)
+
+
+def test_predictor_makes_a_linear_step_exact():
+    # in the linear range one predictor solve is already the answer
+    model, _, _ = tension_plate("square", 6.0, 6.0, 1.0, strain=1e-9)
+    rep = EquilibriumSolver(model, "cholmod").solve(initial_state(model), 1.0)
+    assert rep.converged and rep.iterations <= 2
+    assert rep.residuals[0] < 1e-6
+
+
+def test_line_search_keeps_pairs_apart_under_huge_compression():
+    # a compressive step of 5x the hard-core distance: the line search must keep s > 0
+    model, cal, _ = tension_plate("square", 4.0, 4.0, 1.0, strain=-1.0)
+    solver = EquilibriumSolver(model, "cholmod", NewtonOptions(max_iterations=60))
+    rep = solver.solve(initial_state(model), 5 * cal.critical_strain)
+    if rep.converged:
+        assert solver.feasible(rep.state.u, rep.state.intact)
+    else:  # a clean failure is allowed (the loop cuts back), a crash is not
+        assert rep.reason
