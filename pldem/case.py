@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
+import sys
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -32,7 +32,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .case_schema import COMPONENTS, CaseError, validate
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 needs the tomli backport
+    import tomli as tomllib
+
 from .bonds import PairTable, find_pairs
 from .calibration import (
     Calibration,
@@ -42,6 +46,7 @@ from .calibration import (
     site_volume,
     voigt,
 )
+from .case_schema import COMPONENTS, CaseError, validate
 from .constraints import DirichletSet
 from .equilibrium import NewtonOptions
 from .geometry import inside_circle, inside_polygon, segments_cross
@@ -141,7 +146,8 @@ class Geometry:
 
 @dataclass(frozen=True)
 class Potential:
-    """``[potential]``: exponent ``n``, ``horizon`` (mean radii), ``contact``, ``contact_exponent``."""
+    """``[potential]``: exponent ``n``, ``horizon`` (mean radii), ``contact`` and
+    ``contact_exponent``."""
 
     n: float
     horizon: float
@@ -427,7 +433,11 @@ def _sections(data: dict, text: str, source: str) -> Case:
 
     f = data["fracture"]
     fracture = _core(
-        "fracture", FractureOptions, f["enabled"], f["strategy"], f["batch_tolerance"],
+        "fracture",
+        FractureOptions,
+        f["enabled"],
+        f["strategy"],
+        f["batch_tolerance"],
         f["max_rounds"],
     )
     sv = data["solver"]
@@ -437,8 +447,13 @@ def _sections(data: dict, text: str, source: str) -> Case:
     )
     nw = sv["newton"]
     newton = _core(
-        "solver.newton", NewtonOptions, nw["rtol"], nw["utol"], nw["max_iterations"],
-        nw["max_line_search"], nw["tangent"],
+        "solver.newton",
+        NewtonOptions,
+        nw["rtol"],
+        nw["utol"],
+        nw["max_iterations"],
+        nw["max_line_search"],
+        nw["tangent"],
     )
     out = data["output"]
     return Case(
@@ -584,7 +599,9 @@ def _region_indices(particles: Particles, region: str | tuple, spacing: float) -
     idx = np.flatnonzero(sel)
     if "_" in region and idx.size > 1:
         # a corner is one particle: the one nearest the corner of the bounding box
-        corner = np.array([hi[0] if "right" in region else lo[0], hi[1] if "top" in region else lo[1]])
+        corner = np.array(
+            [hi[0] if "right" in region else lo[0], hi[1] if "top" in region else lo[1]]
+        )
         idx = idx[[np.argmin(np.linalg.norm(x[idx] - corner, axis=1))]]
     return idx
 
@@ -594,8 +611,10 @@ def _constraints(case: Case, particles: Particles) -> tuple[DirichletSet, ...]:
     for k, s in enumerate(case.supports):
         idx = _region_indices(particles, s.region, case.particles.spacing)
         if idx.size == 0:
-            value: Any = s.region if isinstance(s.region, str) else dict(
-                zip(("xmin", "xmax", "ymin", "ymax"), s.region)
+            value: Any = (
+                s.region
+                if isinstance(s.region, str)
+                else dict(zip(("xmin", "xmax", "ymin", "ymax"), s.region))
             )
             raise CaseError("selects no particle", f"supports[{k}].region", value)
         sets.append(_core(f"supports[{k}]", DirichletSet, s.name, idx, s.components, s.values))
@@ -697,8 +716,14 @@ def _build_setup(case: Case) -> Setup:
     mat, pot, ps = case.material, case.potential, case.particles
     try:
         cal = calibrate(
-            mat.E, mat.tensile_strength, ps.arrangement, ps.spacing, pot.horizon, pot.n,
-            mat.thickness, axis,
+            mat.E,
+            mat.tensile_strength,
+            ps.arrangement,
+            ps.spacing,
+            pot.horizon,
+            pot.n,
+            mat.thickness,
+            axis,
         )
         law = LennardJonesLaw(cal.K0, pot.n, cal.critical_strain, pot.contact_exponent)
     except (ValueError, ArithmeticError) as exc:
@@ -728,4 +753,3 @@ def _build_setup(case: Case) -> Setup:
         loaded_set=loaded_name,
         loaded_component=axis,
     )
-

@@ -307,7 +307,9 @@ class Table(Spec):
 
     def check(self, value: Any, key: str) -> dict:
         if not isinstance(value, dict):
-            raise CaseError(f"expected a table, got a {type_name(value)}", key or "(top level)", value)
+            raise CaseError(
+                f"expected a table, got a {type_name(value)}", key or "(top level)", value
+            )
         for name in value:
             if name not in self.keys:
                 raise unknown_key(name, key, list(self.keys))
@@ -400,7 +402,9 @@ def _geometry_rule(raw: dict, out: dict, key: str) -> None:
         raise CaseError("give either width/height (with origin) or lower/upper, not both", key)
     if sized and not ("width" in raw and "height" in raw):
         missing = "height" if "width" in raw else "width"
-        raise CaseError("required key is missing (width and height go together)", join(key, missing))
+        raise CaseError(
+            "required key is missing (width and height go together)", join(key, missing)
+        )
     if boxed and not ("lower" in raw and "upper" in raw):
         missing = "upper" if "lower" in raw else "lower"
         raise CaseError("required key is missing (lower and upper go together)", join(key, missing))
@@ -437,7 +441,8 @@ def _support_rule(raw: dict, out: dict, key: str) -> None:
     both = sorted(fixed & moved)
     if both:
         raise CaseError(
-            f"component {both[0]!r} is both fixed and displaced", join(key, "displacement"),
+            f"component {both[0]!r} is both fixed and displaced",
+            join(key, "displacement"),
             raw.get("displacement"),
         )
     if not fixed and not moved:
@@ -507,7 +512,9 @@ SCHEMA = Table(
         "case": Key(
             Table(
                 {
-                    "title": Key(String(), "", "", "short title shown by `pldem info` and in outputs"),
+                    "title": Key(
+                        String(), "", "", "short title shown by `pldem info` and in outputs"
+                    ),
                     "description": Key(String(), "", "", "free text"),
                 }
             ),
@@ -532,7 +539,10 @@ SCHEMA = Table(
                 {
                     "E": Key(POSITIVE, REQUIRED, "MPa", "Young's modulus the lattice is fitted to"),
                     "tensile_strength": Key(
-                        POSITIVE, REQUIRED, "MPa", "uniaxial tensile strength the bonds are fitted to"
+                        POSITIVE,
+                        REQUIRED,
+                        "MPa",
+                        "uniaxial tensile strength the bonds are fitted to",
                     ),
                     "thickness": Key(POSITIVE, 1.0, "mm", "out-of-plane thickness of the plate"),
                     "poisson": Key(
@@ -552,7 +562,10 @@ SCHEMA = Table(
             Table(
                 {
                     "arrangement": Key(
-                        String(("square", "triangular")), "square", "", "lattice of particle centres"
+                        String(("square", "triangular")),
+                        "square",
+                        "",
+                        "lattice of particle centres",
                     ),
                     "spacing": Key(POSITIVE, ABSENT, "mm", "nearest-neighbour distance"),
                     "count": Key(
@@ -562,7 +575,10 @@ SCHEMA = Table(
                         "particles along x instead of spacing: spacing = width / (count - 1)",
                     ),
                     "max_count": Key(
-                        Integer(1), 1_000_000, "-", "refuse cases with more particles (a typo guard)"
+                        Integer(1),
+                        1_000_000,
+                        "-",
+                        "refuse cases with more particles (a typo guard)",
                     ),
                 },
                 rule=_particles_rule,
@@ -577,7 +593,9 @@ SCHEMA = Table(
                     "width": Key(POSITIVE, ABSENT, "mm", "rectangle size along x"),
                     "height": Key(POSITIVE, ABSENT, "mm", "rectangle size along y"),
                     "origin": Key(Point(), ABSENT, "mm", "lower-left corner with width/height"),
-                    "lower": Key(Point(), ABSENT, "mm", "lower-left corner (instead of width/height)"),
+                    "lower": Key(
+                        Point(), ABSENT, "mm", "lower-left corner (instead of width/height)"
+                    ),
                     "upper": Key(Point(), ABSENT, "mm", "upper-right corner (with lower)"),
                     "cracks": Key(
                         TableArray(

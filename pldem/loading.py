@@ -308,6 +308,15 @@ class LoadHistoryRunner:
                 self.state = new
                 yield self.record(new, iterations, rounds, broken, cutbacks), new
 
-    def run(self) -> list[StepRecord]:
-        """Run to the end (or until Newton gives up); return the history."""
-        return [rec for rec, _ in self.steps()]
+    def run(self, keep_states: bool = False) -> list[StepRecord]:
+        """Run to the end (or until Newton gives up); return the history.
+
+        With ``keep_states`` every converged :class:`State` is kept in ``self.states``.
+        """
+        history = []
+        self.states: list[State] = []
+        for rec, state in self.steps():
+            history.append(rec)
+            if keep_states:
+                self.states.append(state)
+        return history

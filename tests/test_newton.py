@@ -37,3 +37,20 @@ def test_line_search_keeps_pairs_apart_under_huge_compression():
         assert solver.feasible(rep.state.u, rep.state.intact)
     else:  # a clean failure is allowed (the loop cuts back), a crash is not
         assert rep.reason
+
+
+def test_singular_tangent_is_handled_by_the_documented_fallback():
+    # a straight chain at rest: the middle particle has no transverse stiffness (F/r = 0)
+    from pldem import DirichletSet, LennardJonesLaw, Particles, build_model, find_pairs
+
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    particles = Particles(x, 0.5, 1.0, "custom", 1.0)
+    law = LennardJonesLaw(K0=100.0, critical_strain=1e-3)
+    sets = [DirichletSet("left", [0], (0, 1), (0.0, 0.0)), DirichletSet("right", [2], (0, 1), (1e-3, 0.0))]
+    model = build_model(particles, find_pairs(particles, 2.5), law, sets)
+    for name in ("cholmod", "splu", "amg"):
+        rep = EquilibriumSolver(model, name).solve(initial_state(model), 1.0)
+        assert rep.converged, (name, rep.reason)
+        if name == "cholmod":  # CHOLMOD detects the zero pivot; the shift then solves it
+            assert rep.shifts > 0
+        np.testing.assert_allclose(rep.state.u[1], [0.5e-3, 0.0], atol=1e-12)

@@ -1,0 +1,248 @@
+"""``pldem info [CASE]``: what a case builds, without solving it.
+
+Prints particle and pair counts, the calibrated pair-law constants and the
+lattice's elastic constants, the degrees of freedom, a memory estimate and the
+load stepping.  With no ``CASE`` the embedded default (the paper's cracked
+plate) is described.  Bad input prints ``pldem: error: <one line>`` to stderr
+and returns 2; no traceback reaches the user (set ``PLDEM_DEBUG=1`` to get one
+for an internal error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from dataclasses import dataclass
+
+import numpy as np
+from rich.console import Console
+from rich.table import Table
+
+from ..assembly import TangentPattern
+from ..case import Case, CaseError, Setup, build_setup, default_case, load_case
+from ..pair_laws import peak_ratio
+
+BYTES_PER_ENTRY = 12  # a CSC entry: 8-byte value + 4-byte row index
+BYTES_PER_PAIR = 200  # per-pair constants, response arrays and 2x2 tangent blocks (float64)
+
+
+class _UsageError(Exception):
+    """Bad command line (argparse would print usage and exit; we print one line)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise _UsageError(message)
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = _Parser(
+        prog="pldem info",
+        description="Describe a case (counts, calibration, memory, stepping) without solving it.",
+    )
+    p.add_argument(
+        "case", nargs="?", metavar="CASE", help="case file (.toml); default: the paper's plate"
+    )
+    return p
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """Estimated memory of a run (bytes) and the fill factor used for the Cholesky factor."""
+
+    tangent_nnz: int
+    tangent: float
+    factor_nnz: float
+    factor: float
+    pairs: float
+
+    @property
+    def total(self) -> float:
+        """Sum of the parts (bytes)."""
+        return self.tangent + self.factor + self.pairs
+
+
+def factor_fill(free_dofs: int) -> float:
+    """Estimated ``nnz(L) / nnz(K)`` of a CHOLMOD nested-dissection factor.
+
+    Fitted to measured factors of square lattices with a horizon of 5 mean radii
+    (300 to 300 000 free DOFs): the ratio grows like ``0.6 log2(f) - 4.1``, the
+    ``n log n`` fill of nested dissection on 2D meshes.  Never below 1.
+    """
+    return max(1.0, 0.6 * math.log2(max(free_dofs, 2)) - 4.1)
+
+
+def estimate_memory(setup: Setup) -> MemoryEstimate:
+    """Memory estimate of the tangent, its Cholesky factor and the per-pair arrays."""
+    model = setup.model
+    nnz = TangentPattern(model).nnz
+    factor_nnz = nnz * factor_fill(model.layout.free.size)
+    return MemoryEstimate(
+        tangent_nnz=int(nnz),
+        tangent=nnz * BYTES_PER_ENTRY,
+        factor_nnz=factor_nnz,
+        factor=factor_nnz * BYTES_PER_ENTRY,
+        pairs=model.pairs.count * BYTES_PER_PAIR,
+    )
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB"):
+        if n < 1000 or unit == "GB":
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} TB"
+
+
+def _table(title: str) -> Table:
+    t = Table(title=title, title_justify="left", show_header=False, box=None, pad_edge=False)
+    t.add_column("quantity", style="bold", no_wrap=True)
+    t.add_column("value")
+    return t
+
+
+def _region(region: str | tuple) -> str:
+    if isinstance(region, str):
+        return region
+    return "box x in [{:g}, {:g}], y in [{:g}, {:g}]".format(*region)
+
+
+def describe(case: Case, setup: Setup, console: Console) -> None:
+    """Print the tables of ``pldem info`` for a built case."""
+    model, cal = setup.model, setup.calibration
+    parts, pairs = model.particles, model.pairs
+    axis = "xy"[setup.loaded_component]
+
+    t = _table(f"Case: {case.title or case.source}")
+    t.add_row("source", case.source)
+    t.add_row("units", ", ".join(f"{k} {v}" for k, v in case.data["units"].items()))
+    g = case.geometry
+    t.add_row("body", f"{g.size[0]:g} x {g.size[1]:g} {case.data['units']['length']} rectangle")
+    t.add_row("cracks / holes / notches", f"{len(g.cracks)} / {len(g.holes)} / {len(g.notches)}")
+    console.print(t)
+    console.print()
+
+    bonded = int(np.count_nonzero(pairs.bonded))
+    length = case.data["units"]["length"]
+    t = _table("Particles and pairs")
+    t.add_row("particles", f"{parts.count} ({parts.arrangement}, spacing {parts.spacing:g})")
+    t.add_row("pairs", f"{pairs.count}")
+    t.add_row("  bonded", f"{bonded}")
+    t.add_row("  contact-only", f"{pairs.count - bonded} (across cracks, holes, notches)")
+    t.add_row("bonds per bulk particle", f"{cal.bonds_per_particle}")
+    t.add_row(
+        "horizon", f"{cal.horizon:g} mean radii = {cal.horizon * parts.spacing / 2:g} {length}"
+    )
+    t.add_row("DOFs", f"{model.n_dofs}")
+    t.add_row("  free", f"{model.layout.free.size}")
+    t.add_row("  prescribed", f"{model.layout.prescribed.size}")
+    console.print(t)
+    console.print()
+
+    t = Table(title="Supports", title_justify="left", box=None, pad_edge=False)
+    for col in ("name", "region", "particles", "prescribed (mm at full load)"):
+        t.add_column(col)
+    for s, sup in zip(model.constraints, case.supports):
+        comps = ", ".join(f"{'xy'[c]} = {v:g}" for c, v in zip(s.components, s.values))
+        t.add_row(s.name, _region(sup.region), str(s.indices.size), comps)
+    console.print(t)
+    console.print()
+
+    L = parts.spacing
+    R = float(model.law.well_distance(L))
+    t = _table("Calibration (pair law and the lattice it gives)")
+    t.add_row("K0 (pair stiffness)", f"{cal.K0:.6g} N/mm")
+    t.add_row("critical strain (s_d - R) / L", f"{cal.critical_strain:.6g}")
+    t.add_row("n", f"{cal.n:g}")
+    t.add_row("nearest bond: L, R, s_d", f"{L:g}, {R:.6g}, {peak_ratio(cal.n) * R:.6g} mm")
+    t.add_row("nearest bond: peak force", f"{cal.peak_force_nearest:.6g} N")
+    t.add_row(f"Young's modulus E ({axis})", f"{cal.youngs_modulus:.6g} MPa")
+    t.add_row("Poisson ratio (lattice)", f"{cal.poisson_ratio:.4f}")
+    if case.material.poisson is not None:
+        t.add_row("Poisson ratio (material, informational)", f"{case.material.poisson:g}")
+    t.add_row("constrained modulus C_aaaa", f"{cal.constrained_modulus:.6g} MPa")
+    t.add_row("anisotropy (Zener, 1 = isotropic)", f"{cal.anisotropy:.4f}")
+    t.add_row("tensile strength", f"{cal.tensile_strength:.6g} MPa")
+    console.print(t)
+    console.print()
+
+    mem = estimate_memory(setup)
+    fill = factor_fill(model.layout.free.size)
+    t = _table("Memory estimate")
+    t.add_row(
+        "tangent", f"{mem.tangent_nnz} nonzeros x {BYTES_PER_ENTRY} B = {_bytes(mem.tangent)}"
+    )
+    t.add_row(
+        "Cholesky factor",
+        f"~{mem.factor_nnz:.3g} nonzeros x {BYTES_PER_ENTRY} B = {_bytes(mem.factor)} "
+        f"(fill {fill:.2f} x tangent)",
+    )
+    t.add_row("pair arrays", f"{pairs.count} pairs x ~{BYTES_PER_PAIR} B = {_bytes(mem.pairs)}")
+    t.add_row("total", f"~{_bytes(mem.total)}")
+    console.print(t)
+    console.print(
+        "  (factor fill = max(1, 0.6 log2(free DOFs) - 4.1), fitted to CHOLMOD nested-dissection"
+        " factors of square lattices, horizon 5; AMG needs far less, SuperLU more)"
+    )
+    console.print()
+
+    lf = setup.load_factors
+    length = case.data["units"]["length"]
+    loaded = next(s for s in model.constraints if s.name == setup.loaded_set)
+    value = dict(zip(loaded.components, loaded.values))[setup.loaded_component]
+    inc = np.diff(np.concatenate([[0.0], lf]))
+    t = _table("Load stepping")
+    t.add_row("loaded set", f"'{setup.loaded_set}', {axis} displacement {value:g} at full load")
+    t.add_row("steps", f"{lf.size} (load factor {lf[0]:.4g} ... {lf[-1]:.4g})")
+    t.add_row(
+        "increment",
+        f"{inc.min():.4g} ... {inc.max():.4g} = {inc.min() * value:.4g} ... "
+        f"{inc.max() * value:.4g} {length}",
+    )
+    t.add_row("cutbacks allowed", f"{setup.stepping.max_cutbacks}")
+    fr = setup.fracture
+    t.add_row(
+        "fracture",
+        f"{fr.strategy}, batch tolerance {fr.batch_tolerance:g}, <= {fr.max_rounds} rounds/step"
+        if fr.enabled
+        else "disabled",
+    )
+    t.add_row("linear solver", f"{setup.linear_solver}")
+    nw = setup.newton
+    t.add_row(
+        "Newton",
+        f"rtol {nw.rtol:g}, utol {nw.utol:g}, <= {nw.max_iterations} it, {nw.tangent} tangent",
+    )
+    t.add_row("output", f"{setup.output.directory} (VTU every {setup.output.every} step(s))")
+    console.print(t)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``pldem info``; returns the exit code (0 ok, 2 bad input)."""
+    try:
+        args = _parser().parse_args(argv)
+    except _UsageError as exc:
+        print(f"pldem: error: {exc}", file=sys.stderr)
+        return 2
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    try:
+        case = load_case(args.case) if args.case else default_case()
+        setup = build_setup(case)
+        describe(case, setup, Console(highlight=False, soft_wrap=False))
+    except CaseError as exc:
+        print(f"pldem: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug, not bad input: still one line unless debugging
+        if os.environ.get("PLDEM_DEBUG"):
+            raise
+        msg = " ".join(f"{type(exc).__name__}: {exc}".split())
+        print(f"pldem: internal error (set PLDEM_DEBUG=1 for a traceback): {msg}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,507 @@
+"""Explicit dynamics and dynamic relaxation: the explicit counterpart of the Newton solver.
+
+Contract
+--------
+The same model, pair law (:func:`pldem.assembly.pair_response` /
+:func:`~pldem.assembly.internal_force`), prescribed DOFs (``model.layout``) and
+breaking rule (:func:`pldem.fracture.bonds_to_break`) as the implicit path;
+only the equation solved differs::
+
+    M a = -f_int(u) - f_damp(v)        on the free DOFs,
+    u_c(t) = lambda(t) * values        on the prescribed DOFs.
+
+Units (mm, N, MPa, s): a mass in tonnes (t) makes ``N = t mm / s^2``, so the
+density is in **t/mm^3**: ``rho[t/mm^3] = rho[kg/m^3] * 1e-12`` (concrete,
+2400 kg/m^3, is 2.4e-9 t/mm^3).  Particle masses are ``rho * V_i`` with ``V_i``
+the particle volume (area x thickness in 2D).  Times are in seconds.
+
+Integrator
+----------
+Velocity Verlet (kick-drift-kick), with mass-proportional viscous damping
+``f = c M v`` (``c`` in 1/s) treated implicitly in the second half-kick (so it
+never limits the time step) and/or Cundall's local damping
+``f = alpha |f_unbalanced| sign(v)`` per DOF.  The stable step is estimated
+from the current pair stiffness with a Gershgorin bound on the largest
+eigenvalue of ``M^-1 K``::
+
+    lambda_max <= max_k  sum_l |K_kl| / m_k,     dt = safety * 2 / sqrt(lambda_max)
+
+using the exact (unclipped) pair blocks ``K p p^T + F/r (I - p p^T)`` in
+absolute value; it is recomputed every ``dt_update_every`` steps if asked,
+since compressed contacts stiffen.
+
+Bonds whose ``s`` exceeds ``s_d`` are removed every step (strategy ``"all"``:
+in time, each bond breaks when it gets there); their energy at removal is
+booked as ``dissipated``, exactly as in the quasi-static runner.
+
+Dynamic relaxation
+------------------
+:func:`relax` finds the static equilibrium at a fixed load factor with
+*kinetic damping*: undamped Verlet from rest, and whenever the kinetic energy
+falls (a peak has been passed) the positions are moved back to the peak and the
+velocities zeroed.  Fictitious masses ``m_k = (dt/2)^2 sum_l |K_kl| / safety^2``
+(Underwood) make ``dt = 1`` stable and equalise the DOFs' frequencies; the
+equilibrium does not depend on the masses.  Converged when the free residual
+satisfies the same test as Newton:
+``|r_f| <= rtol * max(|f_c|, F_ref)``.
+
+No Python loop runs over particles or bonds: every step is a handful of
+vectorised array operations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .assembly import internal_force, pair_blocks, pair_response
+from .fracture import bonds_to_break, find_fragments
+from .model import Model
+from .particles import Particles
+from .state import State
+
+Array = NDArray[np.float64]
+
+CONCRETE_DENSITY = 2.4e-9
+"""Density of concrete, 2400 kg/m^3, in t/mm^3."""
+
+
+def kg_per_m3(density: float) -> float:
+    """Convert a density in kg/m^3 to the t/mm^3 of the mm-N-MPa-s system (x 1e-12)."""
+    return float(density) * 1e-12
+
+
+# -- masses and time step ---------------------------------------------------------------
+def particle_masses(particles: Particles, density: float) -> Array:
+    """Masses ``rho * V_i`` [n] (t) for a density in t/mm^3."""
+    if not density > 0:
+        raise ValueError(f"density must be > 0 (t/mm^3), got {density!r}")
+    return density * particles.volumes
+
+
+def dof_masses(model: Model, density: float) -> Array:
+    """Lumped mass of every DOF [n * dim] (t)."""
+    return np.repeat(particle_masses(model.particles, density), model.dim)
+
+
+def stiffness_row_sums(model: Model, u: Array, intact: NDArray[np.bool_]) -> Array:
+    """Gershgorin row sums ``sum_l |K_kl|`` [n * dim] (N/mm) of the full tangent at ``u``.
+
+    A pair block ``k_e`` enters its two particles' rows on the diagonal and with
+    the opposite sign off the diagonal, so each contributes ``2 sum_c |k_e[a, c]|``
+    to row ``a`` of both particles.
+    """
+    resp = pair_response(model, u, intact, clip=False)
+    row = 2.0 * np.abs(pair_blocks(resp)).sum(axis=2)  # [m, dim]
+    n, dim = model.particles.count, model.dim
+    out = np.zeros((n, dim))
+    for d in range(dim):  # dim <= 3 vectorised bincounts
+        out[:, d] = np.bincount(model.pairs.i, row[:, d], n) + np.bincount(
+            model.pairs.j, row[:, d], n
+        )
+    return out.ravel()
+
+
+def stable_time_step(
+    model: Model,
+    u: Array,
+    intact: NDArray[np.bool_],
+    masses: Array,
+    safety: float = 0.8,
+    dofs: NDArray[np.int64] | None = None,
+) -> float:
+    """Stable Verlet step ``safety * 2 / sqrt(lambda_max)`` (s) from a Gershgorin bound.
+
+    Parameters
+    ----------
+    model : Model
+    u : ndarray, shape [n, dim]
+        Current displacements (mm).
+    intact : ndarray of bool, shape [m]
+    masses : ndarray, shape [n * dim]
+        DOF masses (t).
+    safety : float
+        Factor < 1 on the bound (the bound itself is already conservative).
+    dofs : ndarray of int, optional
+        DOFs that move (default the free DOFs of the layout).
+    """
+    dofs = model.layout.free if dofs is None else dofs
+    if dofs.size == 0:
+        return np.inf
+    lam = float(np.max(stiffness_row_sums(model, u, intact)[dofs] / masses[dofs]))
+    return safety * 2.0 / np.sqrt(lam) if lam > 0 else np.inf
+
+
+# -- explicit integration ---------------------------------------------------------------
+@dataclass(frozen=True)
+class DynamicsOptions:
+    """Settings of :func:`integrate`.
+
+    Parameters
+    ----------
+    density : float
+        Mass density (t/mm^3); see :func:`kg_per_m3`.
+    viscous_damping : float
+        Mass-proportional damping coefficient ``c`` (1/s): ``f = c m v``.
+    local_damping : float
+        Cundall's local damping coefficient ``alpha`` in ``[0, 1)``.
+    break_bonds : bool
+        Remove bonds past ``s_d`` every step.
+    record_every : int
+        Steps between records (the last step is always recorded).
+    """
+
+    density: float = CONCRETE_DENSITY
+    viscous_damping: float = 0.0
+    local_damping: float = 0.0
+    break_bonds: bool = True
+    record_every: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.density > 0:
+            raise ValueError(f"density must be > 0 (t/mm^3), got {self.density!r}")
+        if self.viscous_damping < 0:
+            raise ValueError(f"viscous_damping must be >= 0, got {self.viscous_damping!r}")
+        if not 0 <= self.local_damping < 1:
+            raise ValueError(f"local_damping must be in [0, 1), got {self.local_damping!r}")
+        if self.record_every < 1:
+            raise ValueError(f"record_every must be >= 1, got {self.record_every!r}")
+
+
+@dataclass(frozen=True)
+class DynamicRecord:
+    """One recorded time step; the fields shared with :class:`pldem.loading.StepRecord`
+    mean the same (energies in N mm, ``reaction`` on the loaded set, N).
+
+    ``kinetic`` is the kinetic energy of the free DOFs, ``damped`` the energy
+    taken by damping so far; the balance is
+    ``external_work = energy + kinetic + dissipated + damped`` (to O(dt^2)).
+    """
+
+    step: int
+    time: float
+    load_factor: float
+    displacement: float
+    reaction: float
+    broken_now: int
+    broken_bonds: int
+    energy: float
+    kinetic: float
+    external_work: float
+    dissipated: float
+    damped: float
+    free_fragments: int
+
+    def row(self) -> dict[str, float | int]:
+        """Flat dict for CSV output."""
+        return asdict(self)
+
+
+@dataclass
+class DynamicsResult:
+    """Outcome of :func:`integrate`: final state and velocity, records, time reached (s)."""
+
+    state: State
+    velocity: Array
+    time: float
+    dt: float
+    records: list[DynamicRecord] = field(default_factory=list)
+
+
+def _load_path(load: float | Callable[[float], float], lam0: float) -> Callable[[float], float]:
+    if callable(load):
+        return load
+    rate = float(load)
+    return lambda t: lam0 + rate * t
+
+
+def integrate(
+    model: Model,
+    state: State,
+    dt: float | None,
+    n_steps: int,
+    load: float | Callable[[float], float] = 0.0,
+    options: DynamicsOptions | None = None,
+    velocity: Array | None = None,
+    safety: float = 0.8,
+    callback: Callable[[DynamicRecord], None] | None = None,
+) -> DynamicsResult:
+    """Integrate the equations of motion with velocity Verlet.
+
+    Parameters
+    ----------
+    model : Model
+    state : State
+        Start state (not modified); its ``load_factor`` is the load at ``t = 0``.
+    dt : float or None
+        Time step (s); ``None`` uses :func:`stable_time_step` with ``safety``.
+    n_steps : int
+        Number of steps.
+    load : float or callable
+        Load rate (load factor per second, prescribed DOFs move at
+        ``rate * values`` mm/s), or a function ``lambda(t)`` of the time (s).
+    options : DynamicsOptions, optional
+    velocity : ndarray, shape [n, dim], optional
+        Initial velocity (mm/s); default at rest (prescribed DOFs get the load rate).
+    safety : float
+        Safety factor of the automatic time step.
+    callback : callable, optional
+        Called with every :class:`DynamicRecord`.
+
+    Returns
+    -------
+    DynamicsResult
+    """
+    opts = options or DynamicsOptions()
+    lay = model.layout
+    new = state.copy()
+    u = new.u.reshape(-1)  # view
+    m = dof_masses(model, opts.density)
+    free = lay.free
+    if dt is None:
+        dt = stable_time_step(model, new.u, new.intact, m, safety)
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"time step must be a positive number, got {dt!r}")
+    path = _load_path(load, new.load_factor)
+    v = np.zeros(model.n_dofs) if velocity is None else np.asarray(velocity, float).ravel().copy()
+    values = lay.prescribed_values
+    # the prescribed DOFs follow the path from its value at t = 0
+    u[lay.prescribed] = path(0.0) * values
+    new.load_factor = float(path(0.0))
+    from .loading import loaded_set  # runtime import: loading imports the solver stack
+
+    set_name, comp, comp_value = loaded_set(model)
+    loaded = next((s for s in model.constraints if s.name == set_name), None)
+    loaded_dofs = loaded.indices * model.dim + comp if loaded is not None else None
+
+    resp = pair_response(model, new.u, new.intact)
+    f = internal_force(model, resp)
+    c = opts.viscous_damping
+    alpha = opts.local_damping
+    records: list[DynamicRecord] = []
+    damped = float(new.extra.get("damped", 0.0))
+    broken_since = 0
+    n_free_frag = 0
+    t = 0.0
+
+    def record(step: int) -> None:
+        kinetic = 0.5 * float(np.dot(m[free] * v[free], v[free]))
+        rec = DynamicRecord(
+            step=new.step,
+            time=t,
+            load_factor=new.load_factor,
+            displacement=new.load_factor * comp_value,
+            reaction=float(f[loaded_dofs].sum()) if loaded_dofs is not None else 0.0,
+            broken_now=broken_since,
+            broken_bonds=int(np.count_nonzero(model.pairs.bonded & ~new.intact)),
+            energy=float(resp.energy.sum()),
+            kinetic=kinetic,
+            external_work=new.external_work,
+            dissipated=new.dissipated,
+            damped=damped,
+            free_fragments=n_free_frag,
+        )
+        records.append(rec)
+        if callback:
+            callback(rec)
+
+    for k in range(1, n_steps + 1):
+        # first half kick (explicit damping with v_n) and drift
+        a = -f[free] / m[free]
+        if alpha:
+            a -= alpha * np.abs(f[free]) * np.sign(v[free]) / m[free]
+        v_half = v[free] + 0.5 * dt * (a - c * v[free])
+        f_c_old = f[lay.prescribed].copy()
+        u_c_old = u[lay.prescribed].copy()
+        u[free] += dt * v_half
+        t = k * dt
+        lam = float(path(t))
+        u[lay.prescribed] = lam * values
+        v[lay.prescribed] = (u[lay.prescribed] - u_c_old) / dt
+        new.load_factor = lam
+        resp = pair_response(model, new.u, new.intact)
+        if opts.break_bonds:
+            idx = bonds_to_break(resp.s, model.constants.s_d, new.intact, "all")
+            if idx.size:
+                new.dissipated += float(resp.energy[idx].sum())
+                new.intact[idx] = False
+                broken_since += idx.size
+                new.fragment, new.active = find_fragments(model, new.intact)
+                n_free_frag = int(np.unique(new.fragment[~new.active]).size)
+                resp = pair_response(model, new.u, new.intact)
+        f = internal_force(model, resp)
+        new.external_work += 0.5 * float(
+            np.dot(f_c_old + f[lay.prescribed], u[lay.prescribed] - u_c_old)
+        )
+        # second half kick; viscous term implicit in v_{n+1}
+        a = -f[free] / m[free]
+        if alpha:
+            a -= alpha * np.abs(f[free]) * np.sign(v_half) / m[free]
+        v_new = (v_half + 0.5 * dt * a) / (1.0 + 0.5 * c * dt)
+        # damping work over the step: c m v^2 dt (midpoint rule) plus the local term
+        if c:
+            damped += float(np.dot(m[free] * c * v_half, v_half)) * dt
+        if alpha:
+            damped += alpha * float(np.dot(np.abs(f[free]), np.abs(v_half))) * dt
+        v[free] = v_new
+        new.step += 1
+        if k % opts.record_every == 0 or k == n_steps:
+            record(k)
+            broken_since = 0
+    new.extra["response"] = resp
+    new.extra["internal_force"] = f
+    new.extra["damped"] = damped
+    new.extra["velocity"] = v.reshape(-1, model.dim).copy()
+    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records)
+
+
+# -- dynamic relaxation -----------------------------------------------------------------
+@dataclass(frozen=True)
+class RelaxOptions:
+    """Settings of :func:`relax`.
+
+    Parameters
+    ----------
+    rtol : float
+        Residual tolerance, relative to ``max(|f_c|, F_ref)`` as in Newton.
+    max_steps : int
+        Steps before giving up.
+    safety : float
+        Safety factor of the fictitious masses (``< 1``).
+    mass_update_every : int
+        Recompute the fictitious masses from the current stiffness every so
+        many kinetic-energy peaks (0: never).
+    ramp_steps : int
+        Steps over which the prescribed DOFs move linearly from where they
+        are to the target.  A jump would stretch the bonds next to the moved
+        edge far past ``s_d`` (the well width ``R`` is only ``~L eps_c``) or
+        into the hard core before the rest of the body can follow.
+    """
+
+    rtol: float = 1e-10
+    max_steps: int = 200_000
+    safety: float = 0.9
+    mass_update_every: int = 0
+    ramp_steps: int = 500
+
+
+@dataclass(frozen=True)
+class RelaxInfo:
+    """Outcome of :func:`relax`: convergence, steps, kinetic-energy peaks, final residual."""
+
+    converged: bool
+    steps: int
+    peaks: int
+    residual: float
+    reason: str = ""
+
+
+def _fictitious_masses(model: Model, u: Array, intact: NDArray[np.bool_], safety: float) -> Array:
+    rows = stiffness_row_sums(model, u, intact)
+    # dt = 1 is stable when m >= (dt/2)^2 lambda-bound; floor avoids zero masses of
+    # particles without pairs
+    floor = max(float(rows.max()), 1.0) * 1e-12
+    return np.maximum(rows, floor) / (4.0 * safety**2)
+
+
+def relax(
+    model: Model,
+    state: State,
+    load_factor: float,
+    tol: float | None = None,
+    max_steps: int | None = None,
+    options: RelaxOptions | None = None,
+) -> tuple[State, RelaxInfo]:
+    """Static equilibrium at ``load_factor`` by dynamic relaxation with kinetic damping.
+
+    Parameters
+    ----------
+    model : Model
+    state : State
+        Start state (not modified).  Its inactive particles (free fragments) stay
+        frozen, as in Newton.
+    load_factor : float
+        Target load factor; the prescribed DOFs jump there at once.
+    tol, max_steps : optional
+        Override ``options.rtol`` and ``options.max_steps``.
+    options : RelaxOptions, optional
+
+    Returns
+    -------
+    (State, RelaxInfo)
+        The relaxed state (with ``extra["response"]`` and ``extra["internal_force"]``
+        like a Newton solve) and what happened.  Bonds are not broken here.
+    """
+    opts = options or RelaxOptions()
+    rtol = opts.rtol if tol is None else tol
+    max_steps = opts.max_steps if max_steps is None else max_steps
+    lay = model.layout
+    new = state.copy()
+    u = new.u.reshape(-1)
+    u_c0 = u[lay.prescribed].copy()
+    u_c1 = model.prescribed_displacement(load_factor)
+    ramp = max(int(opts.ramp_steps), 1) if np.any(u_c1 != u_c0) else 0
+    new.load_factor = float(load_factor)
+    moving = lay.free[np.repeat(new.active, model.dim)[lay.free]]
+    m = _fictitious_masses(model, new.u, new.intact, opts.safety)[moving]
+    f_ref = model.force_scale
+    dt = 1.0  # the fictitious masses are scaled for a unit step
+
+    resp = pair_response(model, new.u, new.intact)
+    f = internal_force(model, resp)
+    v = np.zeros(moving.size)
+    ke_prev = 0.0
+    peaks = 0
+    reason = ""
+    converged = False
+    rnorm = np.inf
+    step = 0
+    while True:
+        rnorm = float(np.linalg.norm(f[moving]))
+        scale = max(float(np.linalg.norm(f[lay.prescribed])), f_ref)
+        if step >= ramp and rnorm <= rtol * scale:
+            converged = True
+            break
+        if step >= max_steps:
+            reason = f"no convergence in {max_steps} steps (residual {rnorm / scale:.2e})"
+            break
+        if not np.isfinite(rnorm):
+            reason = "non-finite residual"
+            break
+        step += 1
+        # leapfrog: v_{n+1/2} = v_{n-1/2} + dt a_n ; u_{n+1} = u_n + dt v_{n+1/2}
+        v += dt * (-f[moving] / m)
+        ke = 0.5 * float(np.dot(m * v, v))
+        if ke < ke_prev:
+            # kinetic energy peaked between the last two positions: restart from rest
+            # at u_n (the peak, to O(dt)) instead of drifting past it
+            v[:] = 0.0
+            ke_prev = 0.0
+            peaks += 1
+            if opts.mass_update_every and peaks % opts.mass_update_every == 0:
+                m = _fictitious_masses(model, new.u, new.intact, opts.safety)[moving]
+            continue
+        ke_prev = ke
+        u[moving] += dt * v
+        if step <= ramp:
+            u[lay.prescribed] = u_c0 + (u_c1 - u_c0) * (step / ramp)
+        trial = pair_response(model, new.u, new.intact)
+        if not _feasible(model, trial.s, new.intact):
+            reason = "a pair distance reached the hard core (s <= 0)"
+            u[moving] -= dt * v
+            break
+        resp = trial
+        f = internal_force(model, resp)
+    new.extra["response"] = resp
+    new.extra["internal_force"] = f
+    scale = max(float(np.linalg.norm(f[lay.prescribed])), f_ref)
+    return new, RelaxInfo(converged, step, peaks, rnorm / scale, reason)
+
+
+def _feasible(model: Model, s: Array, intact: NDArray[np.bool_]) -> bool:
+    """Whether every relevant pair has ``s > 0`` [m] (the potentials are singular at 0)."""
+    relevant = intact | (s < model.constants.contact_s)
+    return bool(np.all(s[relevant] > 0))
