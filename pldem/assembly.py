@@ -135,8 +135,11 @@ def apply_blocks(model: Model, blocks: Array, v: Array) -> Array:
 class TangentPattern:
     """Cached CSC pattern and scatter map of the free-free tangent block.
 
-    Built once per model (O(m) vectorised work); :meth:`assemble` then costs a
-    gather and a ``bincount``.
+    Built once per model from the *node* graph (pairs plus diagonal, ``2m + n``
+    entries, one small sort) expanded analytically to degrees of freedom, so
+    no sort over the ``4 m dim^2`` block entries is needed.  :meth:`assemble`
+    then costs two gathers for the off-diagonal blocks and ``dim^2``
+    ``bincount`` calls for the diagonal ones.
 
     Parameters
     ----------
@@ -145,39 +148,69 @@ class TangentPattern:
 
     def __init__(self, model: Model) -> None:
         dim = model.dim
+        n = model.particles.count
         m = model.pairs.count
         fi = model.layout.free_index
         nf = model.layout.free.size
-        a = np.arange(dim)
-        # block order: (i,i) +, (j,j) +, (i,j) -, (j,i) -
-        pa = np.stack([model.pairs.i, model.pairs.j, model.pairs.i, model.pairs.j])
-        pb = np.stack([model.pairs.i, model.pairs.j, model.pairs.j, model.pairs.i])
-        rows = (pa[:, :, None, None] * dim + a[None, None, :, None]).repeat(dim, axis=3)
-        cols = (pb[:, :, None, None] * dim + a[None, None, None, :]).repeat(dim, axis=2)
-        rows, cols = fi[rows.ravel()], fi[cols.ravel()]
-        # value index into the flattened [m, dim, dim] block array, and sign
-        local = np.arange(m * dim * dim)
-        value_index = np.tile(local, 4)
-        sign = np.repeat(np.array([1.0, 1.0, -1.0, -1.0]), m * dim * dim)
-        keep = (rows >= 0) & (cols >= 0)
-        rows, cols = rows[keep], cols[keep]
-        self.value_index = value_index[keep]
-        self.sign = sign[keep]
-        # every free DOF gets a diagonal slot (used by fragment rows and shifts)
-        diag = np.arange(nf)
-        all_rows = np.concatenate([rows, diag])
-        all_cols = np.concatenate([cols, diag])
-        keys = all_cols.astype(np.int64) * nf + all_rows  # CSC order: by column, then row
-        uniq, inverse = np.unique(keys, return_inverse=True)
-        self.slot = inverse[: rows.size]
-        self.diag_slot = inverse[rows.size :]
-        self.nnz = uniq.size
-        self.indices = (uniq % nf).astype(np.int32)
-        col_of = uniq // nf
-        self.indptr = np.searchsorted(col_of, np.arange(nf + 1)).astype(np.int32)
-        self.row_of_slot = self.indices.astype(np.int64)
-        self.col_of_slot = col_of
+        pi, pj = model.pairs.i, model.pairs.j
+        # node-level entries (row I, col J): pairs both ways plus the diagonal, in CSC order
+        I = np.concatenate([pi, pj, np.arange(n)])
+        J = np.concatenate([pj, pi, np.arange(n)])
+        order = np.lexsort((I, J))
+        Is, Js = I[order], J[order]
+        entry = np.empty_like(order)
+        entry[order] = np.arange(order.size)
+        e_ij, e_ji, e_diag = entry[:m], entry[m : 2 * m], entry[2 * m :]
+        # free components per node and the rank of each free component within its node
+        free = (fi >= 0).reshape(n, dim)
+        nfree = free.sum(axis=1)
+        rank = np.cumsum(free, axis=1) - free
+        # within-column offset of each node entry: exclusive cumsum of its rows' free counts
+        weight = nfree[Is]
+        csum = np.concatenate([[0], np.cumsum(weight)])
+        col_start = np.searchsorted(Js, np.arange(n))  # first entry of each node column
+        offset = csum[:-1] - csum[col_start[Js]]
+        col_nnz = np.add.reduceat(weight, col_start) if Is.size else np.zeros(n, np.int64)
+        free_nodes = model.layout.free // dim
+        self.indptr = np.concatenate([[0], np.cumsum(col_nnz[free_nodes])]).astype(np.int64)
+        self.nnz = int(self.indptr[-1])
         self.n = nf
+        a = np.arange(dim)
+
+        def slots(e: NDArray[np.int64]) -> NDArray[np.int64]:
+            """Slot [len(e), dim, dim] of block entry (a, b) of node entries e; -1 if not free."""
+            rows, cols = Is[e], Js[e]
+            row_ok = free[rows][:, :, None]
+            col_dof = fi[cols[:, None] * dim + a[None, :]]  # [k, dim] free index of column dofs
+            col_ok = (col_dof >= 0)[:, None, :]
+            start = self.indptr[np.maximum(col_dof, 0)][:, None, :]
+            s = start + offset[e][:, None, None] + rank[rows][:, :, None]
+            return np.where(row_ok & col_ok, s, -1)
+
+        indices = np.empty(self.nnz, dtype=np.int64)
+        row_dof = fi.reshape(n, dim)
+        for e in (e_ij, e_ji, e_diag):
+            s = slots(e)
+            r = np.broadcast_to(row_dof[Is[e]][:, :, None], s.shape)
+            ok = s >= 0
+            indices[s[ok]] = r[ok]
+        self.indices = indices.astype(np.int32)
+        # scatter maps: destination slot and source index into the flattened blocks
+        s_ij, s_ji = slots(e_ij).reshape(-1), slots(e_ji).reshape(-1)
+        src = np.arange(m * dim * dim)
+        self._off_dst = np.concatenate([s_ij[s_ij >= 0], s_ji[s_ji >= 0]])
+        self._off_src = np.concatenate([src[s_ij >= 0], src[s_ji >= 0]])
+        s_d = slots(e_diag).reshape(-1)
+        self._diag_dst = s_d[s_d >= 0]
+        self._diag_src = np.flatnonzero(s_d >= 0)
+        # diagonal slot of every free DOF (fragment rows, shifts)
+        dd = slots(e_diag)[:, a, a]  # [n, dim]
+        self.diag_slot = np.empty(nf, dtype=np.int64)
+        okd = dd >= 0
+        self.diag_slot[fi.reshape(n, dim)[okd]] = dd[okd]
+        self.row_of_slot = indices
+        self.col_of_slot = np.repeat(np.arange(nf), np.diff(self.indptr))
+        self._pi, self._pj, self._n, self._dim = pi, pj, n, dim
 
     def assemble(self, blocks: Array, active: NDArray[np.bool_] | None = None) -> sp.csc_matrix:
         """Assemble the free-free tangent from pair blocks [m, dim, dim].
@@ -185,16 +218,22 @@ class TangentPattern:
         Parameters
         ----------
         blocks : ndarray, shape [m, dim, dim]
-            Pair stiffness blocks (N/mm).
+            Pair stiffness blocks (N/mm); symmetric, so the (j, i) block equals (i, j).
         active : ndarray of bool, shape [f], optional
             Free DOFs that take part in the solve; inactive ones get identity
             rows and columns scaled to the mean diagonal.
         """
-        data = np.bincount(
-            self.slot, weights=self.sign * blocks.reshape(-1)[self.value_index], minlength=self.nnz
-        )
+        n, dim = self._n, self._dim
+        flat = blocks.reshape(-1)
+        data = np.zeros(self.nnz)
+        data[self._off_dst] = -flat[self._off_src]
+        bm = blocks.reshape(-1, dim * dim)
+        diag = np.empty((n, dim * dim))
+        for c in range(dim * dim):  # dim^2 <= 9 bincounts over pairs
+            diag[:, c] = np.bincount(self._pi, bm[:, c], n) + np.bincount(self._pj, bm[:, c], n)
+        data[self._diag_dst] = diag.reshape(-1)[self._diag_src]
         if active is not None and not np.all(active):
             data *= active[self.row_of_slot] & active[self.col_of_slot]
             scale = np.mean(data[self.diag_slot][active]) if np.any(active) else 1.0
             data[self.diag_slot[~active]] = scale
-        return sp.csc_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
+        return sp.csc_matrix((data, self.indices, self.indptr.astype(np.int32)), shape=(self.n, self.n))

@@ -467,8 +467,10 @@ def _unit_normal(dim: int, axis: int) -> Array:
     return N
 
 
-def fracture_properties(cal: Calibration, thickness: float = 1.0) -> FractureProperties:
-    """G_c, K_Ic and l_ch implied by a :class:`Calibration` (crack plane normal to its axis).
+def fracture_properties(
+    cal: Calibration, thickness: float = 1.0, axis: int = 0
+) -> FractureProperties:
+    """G_c, K_Ic and l_ch implied by a :class:`Calibration`.
 
     Parameters
     ----------
@@ -476,10 +478,13 @@ def fracture_properties(cal: Calibration, thickness: float = 1.0) -> FracturePro
         From :func:`calibrate` or :func:`calibrate_fracture_energy`.
     thickness : float
         The thickness (mm) the calibration was made with (``K0`` is proportional to it).
+    axis : int
+        Loading axis, as passed to :func:`calibrate`; the crack plane is normal
+        to it.  It matters even for the isotropic triangular lattice: elasticity
+        is isotropic there, the bond count across a plane is not.
     """
     offsets = neighbour_offsets(cal.arrangement, cal.spacing, cal.horizon)
     volume = site_volume(cal.arrangement, cal.spacing, thickness)
-    axis = _calibration_axis(cal, offsets, volume)
     ratio = fracture_energy_ratio(offsets, volume, cal.n, _unit_normal(offsets.shape[1], axis))
     Gc = ratio * cal.K0 * cal.critical_strain**2
     E, ft = cal.youngs_modulus, cal.tensile_strength
@@ -491,18 +496,6 @@ def fracture_properties(cal: Calibration, thickness: float = 1.0) -> FracturePro
         characteristic_length=float(E * Gc / ft**2),
         spacing=cal.spacing,
     )
-
-
-def _calibration_axis(cal: Calibration, offsets: Array, volume: float) -> int:
-    """The loading axis a :class:`Calibration` was made for (it does not store it).
-
-    Recovered as the axis whose lattice Young's modulus matches ``E / K0``; for
-    lattices with equal axes (all shipped ones) every axis matches and 0 is returned.
-    """
-    C = elasticity_tensor(offsets, cal.K0, volume)
-    E_axes = [elastic_constants(C, a).youngs_modulus for a in range(C.shape[0])]
-    errs = [abs(e - cal.youngs_modulus) / cal.youngs_modulus for e in E_axes]
-    return int(np.argmin(errs))
 
 
 def calibrate_fracture_energy(

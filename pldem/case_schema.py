@@ -26,7 +26,14 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
+from .equilibrium import NewtonOptions
 from .linear_solvers import SOLVERS
+from .loading import FractureOptions, SteppingOptions
+
+# defaults come from the option dataclasses themselves, so the two cannot drift apart
+_NEWTON = NewtonOptions()
+_FRACTURE = FractureOptions()
+_STEPPING = SteppingOptions()
 
 
 class CaseError(ValueError):
@@ -100,20 +107,20 @@ def show(value: Any, limit: int = 60) -> str:
 
 
 def type_name(value: Any) -> str:
-    """TOML name of the type of a parsed value."""
+    """TOML name of the type of a parsed value, with its article ("an integer")."""
     if isinstance(value, bool):
-        return "boolean"
+        return "a boolean"
     if isinstance(value, int):
-        return "integer"
+        return "an integer"
     if isinstance(value, float):
-        return "float"
+        return "a float"
     if isinstance(value, str):
-        return "string"
+        return "a string"
     if isinstance(value, dict):
-        return "table"
+        return "a table"
     if isinstance(value, list):
-        return "array"
-    return type(value).__name__  # dates and times
+        return "an array"
+    return "a " + type(value).__name__  # dates and times
 
 
 REQUIRED: Any = object()
@@ -153,7 +160,7 @@ class Number(Spec):
 
     def check(self, value: Any, key: str) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise CaseError(f"expected a number, got a {type_name(value)}", key, value)
+            raise CaseError(f"expected a number, got {type_name(value)}", key, value)
         x = float(value)
         if math.isnan(x):
             raise CaseError("must be a number, got NaN", key, value)
@@ -176,7 +183,7 @@ class Integer(Spec):
 
     def check(self, value: Any, key: str) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise CaseError(f"expected an integer, got a {type_name(value)}", key, value)
+            raise CaseError(f"expected an integer, got {type_name(value)}", key, value)
         if self.low is not None and value < self.low:
             raise CaseError(f"must be >= {self.low}", key, value)
         if self.high is not None and value > self.high:
@@ -192,7 +199,7 @@ class Boolean(Spec):
 
     def check(self, value: Any, key: str) -> bool:
         if not isinstance(value, bool):
-            raise CaseError(f"expected true or false, got a {type_name(value)}", key, value)
+            raise CaseError(f"expected true or false, got {type_name(value)}", key, value)
         return value
 
 
@@ -206,7 +213,7 @@ class String(Spec):
 
     def check(self, value: Any, key: str) -> str:
         if not isinstance(value, str):
-            raise CaseError(f"expected a string, got a {type_name(value)}", key, value)
+            raise CaseError(f"expected a string, got {type_name(value)}", key, value)
         if self.nonempty and not value.strip():
             raise CaseError("must not be empty", key, value)
         if self.choices is not None and value not in self.choices:
@@ -265,7 +272,7 @@ class StringList(Spec):
 
     def check(self, value: Any, key: str) -> list[str]:
         if not isinstance(value, list):
-            raise CaseError(f"expected an array of strings, got a {type_name(value)}", key, value)
+            raise CaseError(f"expected an array of strings, got {type_name(value)}", key, value)
         out = [String(self.choices).check(v, f"{key}[{k}]") for k, v in enumerate(value)]
         if len(set(out)) != len(out):
             raise CaseError("names a component twice", key, value)
@@ -283,7 +290,7 @@ class AnyTable(Spec):
 
     def check(self, value: Any, key: str) -> dict:
         if not isinstance(value, dict):
-            raise CaseError(f"expected a table, got a {type_name(value)}", key, value)
+            raise CaseError(f"expected a table, got {type_name(value)}", key, value)
         return dict(value)
 
 
@@ -308,7 +315,7 @@ class Table(Spec):
     def check(self, value: Any, key: str) -> dict:
         if not isinstance(value, dict):
             raise CaseError(
-                f"expected a table, got a {type_name(value)}", key or "(top level)", value
+                f"expected a table, got {type_name(value)}", key or "(top level)", value
             )
         for name in value:
             if name not in self.keys:
@@ -358,7 +365,7 @@ class OneOf(Spec):
             ):
                 return opt.check(value, key)
         kinds = " or ".join(o.kind for o in self.options)
-        raise CaseError(f"expected a {kinds}, got a {type_name(value)}", key, value)
+        raise CaseError(f"expected a {kinds}, got {type_name(value)}", key, value)
 
     def describe(self) -> str:
         return " or ".join(o.describe() for o in self.options)
@@ -372,13 +379,13 @@ def join(prefix: str, name: str) -> str:
 def unknown_key(name: str, prefix: str, valid: list[str]) -> CaseError:
     """Error for an unknown key, suggesting the nearest valid one (difflib)."""
     path = join(prefix, name)
-    where = f"[{prefix}]" if prefix else "the top level"
+    where = f"in [{prefix}]" if prefix else "at the top level"
     close = difflib.get_close_matches(name, valid, n=1, cutoff=0.6)
     if close:
         hint = f"did you mean '{join(prefix, close[0])}'?"
     else:
         hint = f"valid keys: {', '.join(valid)}"
-    return CaseError(f"unknown key '{path}' in {where}; {hint}", path)
+    return CaseError(f"unknown key '{path}' {where}; {hint}", path)
 
 
 def _copy(value: Any) -> Any:
@@ -479,6 +486,7 @@ POSITIVE = Number(0.0, open_low=True)
 EDGES = ("bottom", "top", "left", "right", "bottom_left", "bottom_right", "top_left", "top_right")
 COMPONENTS = ("x", "y")
 MAX_HORIZON = 20.0  # mean radii: bonds per particle grow as horizon^2 (about 300 at 20)
+MIN_EXPONENT = 0.5  # the law is meant for n of order 1-6; tiny n make it numerically fragile
 MAX_EXPONENT = 12.0  # the Lennard-Jones 6-12 law is n = 6; (R/s)^(2n) overflows far beyond
 
 _BOX = Table(
@@ -642,9 +650,7 @@ SCHEMA = Table(
         "potential": Key(
             Table(
                 {
-                    "n": Key(
-                        Number(0.0, MAX_EXPONENT, open_low=True), 2.0, "-", "exponent of Eq. 11"
-                    ),
+                    "n": Key(Number(MIN_EXPONENT, MAX_EXPONENT), 2.0, "-", "exponent of Eq. 11"),
                     "horizon": Key(
                         Number(0.0, MAX_HORIZON, open_low=True),
                         5.0,
@@ -706,7 +712,7 @@ SCHEMA = Table(
             Table(
                 {
                     "steps": Key(
-                        Integer(1, 10_000_000), 100, "-", "equal load increments from 0 to 1"
+                        Integer(1, 1_000_000), 100, "-", "equal load increments from 0 to 1"
                     ),
                     "load_factors": Key(
                         NumberList(Number(0.0, 1.0, open_low=True)),
@@ -715,7 +721,10 @@ SCHEMA = Table(
                         "explicit increasing targets in (0, 1] instead of steps",
                     ),
                     "max_cutbacks": Key(
-                        Integer(0, 60), 8, "-", "halvings of a failed increment before stopping"
+                        Integer(0, 60),
+                        _STEPPING.max_cutbacks,
+                        "-",
+                        "halvings of a failed increment before stopping",
                     ),
                     "loaded_set": Key(
                         String(), ABSENT, "", "support whose displacement/reaction is the load"
@@ -733,18 +742,21 @@ SCHEMA = Table(
                     "enabled": Key(Boolean(), True, "", "break bonds stretched past s_d"),
                     "strategy": Key(
                         String(("critical", "all")),
-                        "critical",
+                        _FRACTURE.strategy,
                         "",
                         "remove the most critical bond(s) per round, or all past s_d",
                     ),
                     "batch_tolerance": Key(
                         Number(0.0, 1.0, open_high=True),
-                        0.01,
+                        _FRACTURE.batch_tolerance,
                         "-",
                         "critical strategy: also remove bonds within this relative band",
                     ),
                     "max_rounds": Key(
-                        Integer(1), 2000, "-", "removal/re-equilibration rounds per load step"
+                        Integer(1),
+                        _FRACTURE.max_rounds,
+                        "-",
+                        "removal/re-equilibration rounds per load step",
                     ),
                 }
             ),
@@ -761,25 +773,31 @@ SCHEMA = Table(
                             {
                                 "rtol": Key(
                                     Number(0.0, 1.0, open_low=True, open_high=True),
-                                    1e-8,
+                                    _NEWTON.rtol,
                                     "-",
                                     "residual tolerance relative to the reaction scale",
                                 ),
                                 "utol": Key(
                                     Number(0.0, 1.0, open_low=True, open_high=True),
-                                    1e-6,
+                                    _NEWTON.utol,
                                     "-",
                                     "increment tolerance relative to the displacement scale",
                                 ),
                                 "max_iterations": Key(
-                                    Integer(1, 100_000), 40, "-", "iterations per increment"
+                                    Integer(1, 100_000),
+                                    _NEWTON.max_iterations,
+                                    "-",
+                                    "iterations per increment",
                                 ),
                                 "max_line_search": Key(
-                                    Integer(0, 200), 30, "-", "step halvings keeping every s > 0"
+                                    Integer(0, 200),
+                                    _NEWTON.max_line_search,
+                                    "-",
+                                    "step halvings keeping every s > 0",
                                 ),
                                 "tangent": Key(
                                     String(("exact", "clipped")),
-                                    "exact",
+                                    _NEWTON.tangent,
                                     "",
                                     "exact K(s), or the paper's max(K(s), 0)",
                                 ),

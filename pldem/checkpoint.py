@@ -198,5 +198,6 @@ def check_matches(ck: Checkpoint, model: Model, load_factors: NDArray[np.float64
         )
     if ck.fingerprint != fingerprint(model, load_factors):
         raise CheckpointError(
-            "checkpoint does not match the case (model or load factors changed since it was written)"
+            "checkpoint does not match the case (model or load factors changed since it was "
+            "written)"
         )

@@ -38,8 +38,10 @@ Dynamic relaxation
 ------------------
 :func:`relax` finds the static equilibrium at a fixed load factor with
 *kinetic damping*: undamped Verlet from rest, and whenever the kinetic energy
-falls (a peak has been passed) the positions are moved back to the peak and the
-velocities zeroed.  Fictitious masses ``m_k = (dt/2)^2 sum_l |K_kl| / safety^2``
+falls (a peak has been passed) the velocities are zeroed and the step that
+would pass the peak is not taken, so the restart is from the last position
+(within one step of the kinetic-energy peak, where the potential energy is
+lowest).  Fictitious masses ``m_k = (dt/2)^2 sum_l |K_kl| / safety^2``
 (Underwood) make ``dt = 1`` stable and equalise the DOFs' frequencies; the
 equilibrium does not depend on the masses.  Converged when the free residual
 satisfies the same test as Newton:
@@ -59,6 +61,7 @@ from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_blocks, pair_response
 from .fracture import bonds_to_break, find_fragments
+from .loading import loaded_set
 from .model import Model
 from .particles import Particles
 from .state import State
@@ -152,6 +155,9 @@ class DynamicsOptions:
         Remove bonds past ``s_d`` every step.
     record_every : int
         Steps between records (the last step is always recorded).
+    dt_update_every : int
+        With an automatic step (``dt=None``), re-estimate it from the current
+        stiffness every so many steps (0: never); compressed contacts stiffen.
     """
 
     density: float = CONCRETE_DENSITY
@@ -159,6 +165,7 @@ class DynamicsOptions:
     local_damping: float = 0.0
     break_bonds: bool = True
     record_every: int = 1
+    dt_update_every: int = 0
 
     def __post_init__(self) -> None:
         if not self.density > 0:
@@ -178,7 +185,10 @@ class DynamicRecord:
 
     ``kinetic`` is the kinetic energy of the free DOFs, ``damped`` the energy
     taken by damping so far; the balance is
-    ``external_work = energy + kinetic + dissipated + damped`` (to O(dt^2)).
+    ``external_work = energy + kinetic + dissipated + damped``, to O(dt^2)
+    while no bond breaks and to O(dt) across removals (the force jumps within a
+    step; measured: 1.1 % at half the stable step, 0.5 % at a quarter, for a
+    plate torn apart in 40 wave transits).
     """
 
     step: int
@@ -261,6 +271,7 @@ def integrate(
     u = new.u.reshape(-1)  # view
     m = dof_masses(model, opts.density)
     free = lay.free
+    auto_dt = dt is None
     if dt is None:
         dt = stable_time_step(model, new.u, new.intact, m, safety)
     if not (np.isfinite(dt) and dt > 0):
@@ -271,8 +282,6 @@ def integrate(
     # the prescribed DOFs follow the path from its value at t = 0
     u[lay.prescribed] = path(0.0) * values
     new.load_factor = float(path(0.0))
-    from .loading import loaded_set  # runtime import: loading imports the solver stack
-
     set_name, comp, comp_value = loaded_set(model)
     loaded = next((s for s in model.constraints if s.name == set_name), None)
     loaded_dofs = loaded.indices * model.dim + comp if loaded is not None else None
@@ -291,7 +300,7 @@ def integrate(
         kinetic = 0.5 * float(np.dot(m[free] * v[free], v[free]))
         rec = DynamicRecord(
             step=new.step,
-            time=t,
+            time=float(t),
             load_factor=new.load_factor,
             displacement=new.load_factor * comp_value,
             reaction=float(f[loaded_dofs].sum()) if loaded_dofs is not None else 0.0,
@@ -301,7 +310,7 @@ def integrate(
             kinetic=kinetic,
             external_work=new.external_work,
             dissipated=new.dissipated,
-            damped=damped,
+            damped=float(damped),
             free_fragments=n_free_frag,
         )
         records.append(rec)
@@ -309,15 +318,18 @@ def integrate(
             callback(rec)
 
     for k in range(1, n_steps + 1):
-        # first half kick (explicit damping with v_n) and drift
-        a = -f[free] / m[free]
+        if auto_dt and opts.dt_update_every and k % opts.dt_update_every == 0:
+            dt = stable_time_step(model, new.u, new.intact, m, safety)
+        # first half kick with the damping force d1 of v_n, then drift
+        v_n = v[free].copy()
+        d1 = c * m[free] * v_n
         if alpha:
-            a -= alpha * np.abs(f[free]) * np.sign(v[free]) / m[free]
-        v_half = v[free] + 0.5 * dt * (a - c * v[free])
+            d1 += alpha * np.abs(f[free]) * np.sign(v_n)
+        v_half = v_n + 0.5 * dt * (-f[free] - d1) / m[free]
         f_c_old = f[lay.prescribed].copy()
         u_c_old = u[lay.prescribed].copy()
         u[free] += dt * v_half
-        t = k * dt
+        t += dt
         lam = float(path(t))
         u[lay.prescribed] = lam * values
         v[lay.prescribed] = (u[lay.prescribed] - u_c_old) / dt
@@ -336,16 +348,14 @@ def integrate(
         new.external_work += 0.5 * float(
             np.dot(f_c_old + f[lay.prescribed], u[lay.prescribed] - u_c_old)
         )
-        # second half kick; viscous term implicit in v_{n+1}
-        a = -f[free] / m[free]
-        if alpha:
-            a -= alpha * np.abs(f[free]) * np.sign(v_half) / m[free]
-        v_new = (v_half + 0.5 * dt * a) / (1.0 + 0.5 * c * dt)
-        # damping work over the step: c m v^2 dt (midpoint rule) plus the local term
-        if c:
-            damped += float(np.dot(m[free] * c * v_half, v_half)) * dt
-        if alpha:
-            damped += alpha * float(np.dot(np.abs(f[free]), np.abs(v_half))) * dt
+        # second half kick; the viscous part of d2 is implicit in v_{n+1} (so it never
+        # limits dt), the local part uses the sign of v_{n+1/2}
+        local = alpha * np.abs(f[free]) * np.sign(v_half) if alpha else 0.0
+        v_new = (v_half + 0.5 * dt * (-f[free] - local) / m[free]) / (1.0 + 0.5 * c * dt)
+        d2 = c * m[free] * v_new + local
+        # damping work: each half-kick impulse times the mean velocity across it
+        if c or alpha:
+            damped += 0.25 * dt * float(np.dot(d1, v_n + v_half) + np.dot(d2, v_half + v_new))
         v[free] = v_new
         new.step += 1
         if k % opts.record_every == 0 or k == n_steps:
@@ -370,7 +380,12 @@ class RelaxOptions:
     max_steps : int
         Steps before giving up.
     safety : float
-        Safety factor of the fictitious masses (``< 1``).
+        Safety factor of the fictitious masses (``< 1``): the highest mode
+        then has ``dt omega <= 2 safety``.  Near 1 (0.9 and up) that mode
+        oscillates with a period of about two steps, the kinetic energy
+        "peaks" every other step and the restarts stall the slow modes;
+        0.7 converged in ~1200 steps on a 21 x 31 plate where 0.9 did not in
+        2e5.
     mass_update_every : int
         Recompute the fictitious masses from the current stiffness every so
         many kinetic-energy peaks (0: never).
@@ -383,9 +398,9 @@ class RelaxOptions:
 
     rtol: float = 1e-10
     max_steps: int = 200_000
-    safety: float = 0.9
+    safety: float = 0.7
     mass_update_every: int = 0
-    ramp_steps: int = 500
+    ramp_steps: int = 200
 
 
 @dataclass(frozen=True)
@@ -422,7 +437,8 @@ def relax(
     model : Model
     state : State
         Start state (not modified).  Its inactive particles (free fragments) stay
-        frozen, as in Newton.
+        frozen, as in Newton; a model without constraints has no active
+        particle (:func:`pldem.state.initial_state`) and nothing to relax.
     load_factor : float
         Target load factor; the prescribed DOFs jump there at once.
     tol, max_steps : optional
@@ -444,6 +460,7 @@ def relax(
     u_c0 = u[lay.prescribed].copy()
     u_c1 = model.prescribed_displacement(load_factor)
     ramp = max(int(opts.ramp_steps), 1) if np.any(u_c1 != u_c0) else 0
+    ramped = 0  # drift steps taken along the ramp (peak restarts do not advance it)
     new.load_factor = float(load_factor)
     moving = lay.free[np.repeat(new.active, model.dim)[lay.free]]
     m = _fictitious_masses(model, new.u, new.intact, opts.safety)[moving]
@@ -462,7 +479,7 @@ def relax(
     while True:
         rnorm = float(np.linalg.norm(f[moving]))
         scale = max(float(np.linalg.norm(f[lay.prescribed])), f_ref)
-        if step >= ramp and rnorm <= rtol * scale:
+        if ramped >= ramp and rnorm <= rtol * scale:
             converged = True
             break
         if step >= max_steps:
@@ -486,8 +503,9 @@ def relax(
             continue
         ke_prev = ke
         u[moving] += dt * v
-        if step <= ramp:
-            u[lay.prescribed] = u_c0 + (u_c1 - u_c0) * (step / ramp)
+        if ramped < ramp:
+            ramped += 1
+            u[lay.prescribed] = u_c0 + (u_c1 - u_c0) * (ramped / ramp)
         trial = pair_response(model, new.u, new.intact)
         if not _feasible(model, trial.s, new.intact):
             reason = "a pair distance reached the hard core (s <= 0)"
@@ -505,3 +523,38 @@ def _feasible(model: Model, s: Array, intact: NDArray[np.bool_]) -> bool:
     """Whether every relevant pair has ``s > 0`` [m] (the potentials are singular at 0)."""
     relevant = intact | (s < model.constants.contact_s)
     return bool(np.all(s[relevant] > 0))
+
+
+class RelaxationSolver:
+    """Dynamic relaxation behind the interface of :class:`pldem.equilibrium.EquilibriumSolver`.
+
+    Pass it as ``LoadHistoryRunner(model, load_factors, equilibrium=RelaxationSolver(model))``
+    to run the quasi-static load history, bond breaking and records
+    (:class:`pldem.loading.StepRecord`) of the implicit path with
+    :func:`relax` in place of Newton; ``StepRecord.newton_iterations`` then
+    counts relaxation steps.
+
+    Parameters
+    ----------
+    model : Model
+    options : RelaxOptions, optional
+    """
+
+    def __init__(self, model: Model, options: RelaxOptions | None = None) -> None:
+        self.model = model
+        self.options = options or RelaxOptions()
+        self.total_iterations = 0
+
+    def solve(self, state: State, load_factor: float):
+        """Relax ``state`` at ``load_factor``; returns a :class:`pldem.equilibrium.NewtonReport`."""
+        from .equilibrium import NewtonReport  # keep dynamics importable without the solver
+
+        new, info = relax(self.model, state, load_factor, options=self.options)
+        self.total_iterations += info.steps
+        return NewtonReport(
+            converged=info.converged,
+            state=new,
+            iterations=info.steps,
+            residuals=[info.residual],
+            reason=info.reason,
+        )

@@ -14,7 +14,9 @@ Algorithm (per increment)
    tangent, ``K_ff du_f = -(r_f + K_fc du_c)``.
 2. Newton iterations ``K_ff du_f = -r_f`` with a line search that halves the
    step until every shifted distance ``s`` stays positive (the potentials are
-   singular at ``s = 0``).
+   singular at ``s = 0``) and, along descent directions, the potential energy
+   decreases by Armijo's rule (this carries Newton through unstable crack
+   growth at fixed load).
 3. Converged when ``|r_f| <= rtol * max(|f_c|, F_ref)`` (``f_c`` the reaction
    vector, ``F_ref`` a nearest-bond peak force) and
    ``|du_f| <= utol * max(|u_f|, L eps_c)``.
@@ -82,7 +84,7 @@ class NewtonOptions:
 
     rtol: float = 1e-8
     utol: float = 1e-6
-    max_iterations: int = 40
+    max_iterations: int = 100
     max_line_search: int = 30
     tangent: str = "exact"
 
@@ -242,7 +244,14 @@ class EquilibriumSolver:
                 report.reason = "non-finite Newton increment"
                 return report
             du_f[~active] = 0.0
-            # line search: keep every s > 0 (prescribed part applied in full)
+            # line search: keep every s > 0 (prescribed part applied in full), and after
+            # the predictor require an Armijo decrease of the potential energy along a
+            # descent direction: it globalises Newton through the snap of a crack.
+            energy0 = float(resp.energy.sum())
+            slope = float(f[lay.free] @ du_f) if not first else 0.0
+            check_energy = slope < 0.0 and abs(slope) > 1e-12 * max(
+                float(np.abs(resp.energy).sum()), 1e-300
+            )
             alpha = 1.0
             base = u.copy()
             for _ in range(opts.max_line_search):
@@ -251,11 +260,15 @@ class EquilibriumSolver:
                 if first:
                     u[lay.prescribed] += du_c
                 if self.feasible(new.u, new.intact):
-                    break
+                    if not check_energy:
+                        break
+                    trial = pair_response(model, new.u, new.intact, clip)
+                    if float(trial.energy.sum()) <= energy0 + 1e-4 * alpha * slope:
+                        break
                 alpha *= 0.5
             else:
                 u[:] = base
-                report.reason = "line search could not keep every pair distance positive"
+                report.reason = "line search found no admissible step (s > 0, energy decrease)"
                 return report
             first = False
             report.iterations += 1

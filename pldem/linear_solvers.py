@@ -160,7 +160,11 @@ class CholmodSolver(LinearSolver):
         self.reuse_rtol = float(reuse_rtol)
         self._last_factor_time = 0.0
         self._last_solve_time = 0.0
+        self._cg_iteration_time = 0.0
+        self._failures = 0
+        self._skip = 0
         self.stats["reused"] = 0
+        self.stats["analyses"] = 0
         from sksparse import cholmod
 
         choices = ("natural", "amd", "metis", "nesdis", "colamd", "default", "best")
@@ -197,6 +201,7 @@ class CholmodSolver(LinearSolver):
                     A, mode=self.mode, ordering_method=self.ordering
                 )
                 self._pattern = (A.indptr.copy(), A.indices.copy())
+                self.stats["analyses"] += 1
             try:
                 self._factor.cholesky_inplace(A)
             except self._cholmod.CholmodNotPositiveDefiniteError as exc:
@@ -208,20 +213,36 @@ class CholmodSolver(LinearSolver):
         return self._factor
 
     def _try_reuse(self, A: sp.csc_matrix, b: Array) -> Array | None:
-        """CG preconditioned by the last factor; None when it does not pay."""
+        """CG preconditioned by the last factor; None when it does not pay.
+
+        The iteration budget is what a refactorisation costs in measured CG
+        iterations; after a failed attempt the next ones are skipped (1, 2, 4,
+        ... up to 8 calls) so that far-from-converged Newton steps, whose
+        tangents change too much, do not pay for hopeless attempts.
+        """
         if not (self.reuse and self.factor is not None and self._same_pattern(A)):
             return None
-        # iterations affordable before a refactorisation would have been cheaper
-        budget = int(self._last_factor_time / max(self._last_solve_time, 1e-9) * 0.5)
-        budget = max(2, min(budget, 60))
+        if self._skip > 0:
+            self._skip -= 1
+            return None
+        per_iteration = self._cg_iteration_time or 1.5 * max(self._last_solve_time, 1e-9)
+        budget = int(0.5 * self._last_factor_time / per_iteration)
+        if budget < 2:
+            return None
+        budget = min(budget, 60)
         t0 = time.perf_counter()
         x, its, ok = preconditioned_cg(A, b, self.factor.solve_A, self.reuse_rtol, budget)
-        self.stats["solve_time"] += time.perf_counter() - t0
+        elapsed = time.perf_counter() - t0
+        self._cg_iteration_time = elapsed / max(its, 1)
+        self.stats["solve_time"] += elapsed
         self.stats["iterations"] += its
         if ok:
+            self._failures = 0
             self.stats["reused"] += 1
             self.stats["solves"] += 1
             return x
+        self._failures += 1
+        self._skip = min(2 ** (self._failures - 1), 8)
         return None
 
     def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:

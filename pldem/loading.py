@@ -113,13 +113,21 @@ class Removal:
     stretch_ratio: float
 
 
-def loaded_set(model: Model) -> tuple[str, int, float]:
-    """Name, component and value (mm at load factor 1) of the set that drives the load."""
+def loaded_set(model: Model, name: str | None = None) -> tuple[str, int, float]:
+    """Name, component and value (mm at load factor 1) of the set that drives the load.
+
+    By default the set and component with the largest prescribed value; with
+    ``name``, the largest component of that set.
+    """
     best = ("", 0, 0.0)
     for s in model.constraints:
+        if name is not None and s.name != name:
+            continue
         for c, v in zip(s.components, s.values):
-            if abs(v) > abs(best[2]):
+            if abs(v) > abs(best[2]) or best[0] == "":
                 best = (s.name, c, v)
+    if name is not None and best[0] != name:
+        raise ValueError(f"no constraint set named {name!r}")
     return best
 
 
@@ -137,6 +145,9 @@ class LoadHistoryRunner:
         Start state (a checkpoint); default the undeformed state.
     removals : list of Removal, optional
         Removals before ``state`` (when resuming).
+    loaded : str, optional
+        Name of the constraint set whose displacement and reaction are reported as the load
+        (default: the one with the largest prescribed value).
     """
 
     def __init__(
@@ -150,6 +161,7 @@ class LoadHistoryRunner:
         state: State | None = None,
         removals: list[Removal] | None = None,
         equilibrium: EquilibriumSolver | None = None,
+        loaded: str | None = None,
     ) -> None:
         self.model = model
         self.targets = np.asarray(load_factors, dtype=float)
@@ -159,7 +171,7 @@ class LoadHistoryRunner:
         self.state = state.copy() if state is not None else initial_state(model)
         self.removals: list[Removal] = list(removals or [])
         self.stopped_reason = ""
-        self.loaded = loaded_set(model)
+        self.loaded = loaded_set(model, loaded)
         self._set_dofs = {
             s.name: (s.indices[:, None] * model.dim + np.arange(model.dim)[None, :])
             for s in model.constraints

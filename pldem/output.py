@@ -244,6 +244,47 @@ def write_vtu(path: str | os.PathLike, mesh) -> None:
         meshio.write(tmp, mesh, file_format="vtu")
 
 
+class BackgroundWriter:
+    """Run file writes on one worker thread, in order, overlapping the next solve.
+
+    VTU writing is mostly zlib compression, which releases the GIL, so on a
+    multi-core machine it costs the run almost nothing.  :meth:`wait` blocks
+    until every submitted write is on disk and re-raises the first error; call
+    it before writing anything that refers to those files (``result.pvd``, the
+    checkpoint).
+
+    Parameters
+    ----------
+    max_pending : int
+        Submitting more waits for the oldest write (bounds the memory held).
+    """
+
+    def __init__(self, max_pending: int = 2) -> None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pldem-writer")
+        self._pending: list = []
+        self.max_pending = max(1, max_pending)
+
+    def submit(self, fn, *args) -> None:
+        """Queue ``fn(*args)``."""
+        while len(self._pending) >= self.max_pending:
+            self._pending.pop(0).result()
+        self._pending.append(self._pool.submit(fn, *args))
+
+    def wait(self) -> None:
+        """Block until every queued write finished; re-raise the first failure."""
+        while self._pending:
+            self._pending.pop(0).result()
+
+    def close(self) -> None:
+        """Finish the queued writes and stop the thread."""
+        try:
+            self.wait()
+        finally:
+            self._pool.shutdown(wait=True)
+
+
 @dataclass(frozen=True)
 class PvdEntry:
     """One dataset of ``result.pvd``: step, load factor (the PVD timestep), relative file."""
@@ -297,9 +338,7 @@ def plot_force_displacement(
     if F.size:
         k = int(np.argmax(F))
         ax.plot(d[k], F[k], "v", color="tab:red", ms=7)
-        ax.annotate(
-            f"peak {F[k]:.4g} N", (d[k], F[k]), textcoords="offset points", xytext=(8, 4)
-        )
+        ax.annotate(f"peak {F[k]:.4g} N", (d[k], F[k]), textcoords="offset points", xytext=(8, 4))
     ax.set_xlabel("displacement (mm)")
     ax.set_ylabel("reaction (N)")
     ax.set_title(title or "force-displacement")

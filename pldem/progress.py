@@ -73,15 +73,14 @@ class RunProgress:
             )
 
             self._bar = Progress(
-                TextColumn("step {task.fields[step]:>5}"),
-                BarColumn(),
+                TextColumn("step {task.fields[step]}"),
+                BarColumn(bar_width=12),
                 MofNCompleteColumn(),
-                TextColumn("λ {task.fields[lf]:.4g}"),
-                TextColumn("newton {task.fields[it]:>3}"),
-                TextColumn("res {task.fields[res]}"),
-                TextColumn("broken {task.fields[broken]:>6}"),
+                TextColumn("λ={task.fields[lf]:.3g}"),
+                TextColumn("it={task.fields[it]}"),
+                TextColumn("res={task.fields[res]}"),
+                TextColumn("broken={task.fields[broken]}"),
                 TimeElapsedColumn(),
-                TextColumn("eta"),
                 TimeRemainingColumn(),
                 console=Console(file=self.stream),
                 transient=False,

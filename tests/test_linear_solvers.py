@@ -51,5 +51,6 @@ def test_cholmod_reuses_symbolic_analysis():
     model, cal, _ = tension_plate("square", 6.0, 6.0, 1.0, strain=1.0)
     solver = make_linear_solver("cholmod")
     LoadHistoryRunner(model, np.linspace(0, 0.5 * cal.critical_strain, 4)[1:], solver).run()
-    assert solver.stats["factorizations"] >= 3
-    assert solver._pattern is not None  # analysed once, refactored in place
+    # analysed once; every new tangent is refactorised in place or served by the old factor
+    assert solver.stats["analyses"] == 1
+    assert solver.stats["factorizations"] + solver.stats["reused"] >= 6

@@ -108,21 +108,33 @@ def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[
     try:
         if args.ft is not None:
             cal = calibrate(
-                args.E, args.ft, args.lattice, args.spacing, args.horizon, args.n,
-                args.thickness, axis,
-            )  # fmt: skip
+                args.E,
+                args.ft,
+                args.lattice,
+                args.spacing,
+                args.horizon,
+                args.n,
+                args.thickness,
+                axis,
+            )
         else:
             cal = calibrate_fracture_energy(
-                args.E, args.Gc, args.lattice, args.spacing, args.horizon, args.n,
-                args.thickness, axis,
-            )  # fmt: skip
+                args.E,
+                args.Gc,
+                args.lattice,
+                args.spacing,
+                args.horizon,
+                args.n,
+                args.thickness,
+                axis,
+            )
     except ValueError as exc:
         # name the command-line options rather than the API parameters
         message = str(exc).splitlines()[0]
         for api, option in _OPTION_NAMES.items():
             message = message.replace(api, option)
         raise UsageError(message) from None
-    fp = fracture_properties(cal, args.thickness)
+    fp = fracture_properties(cal, args.thickness, axis)
     el = lattice_elasticity(args.lattice, args.spacing, args.horizon, cal.K0, args.thickness)
     R_nn = args.spacing * cal.critical_strain / (peak_ratio(cal.n) - 1.0)
     implied_ft = " (implied)" if args.ft is None else ""

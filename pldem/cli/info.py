@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
 from ..assembly import TangentPattern
@@ -115,17 +116,19 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     parts, pairs = model.particles, model.pairs
     axis = "xy"[setup.loaded_component]
 
-    t = _table(f"Case: {case.title or case.source}")
-    t.add_row("source", case.source)
-    t.add_row("units", ", ".join(f"{k} {v}" for k, v in case.data["units"].items()))
+    t = _table(f"Case: {escape(case.title or case.source)}")
+    t.add_row("source", escape(case.source))
+    t.add_row("units", escape(", ".join(f"{k} {v}" for k, v in case.data["units"].items())))
     g = case.geometry
-    t.add_row("body", f"{g.size[0]:g} x {g.size[1]:g} {case.data['units']['length']} rectangle")
+    t.add_row(
+        "body", escape(f"{g.size[0]:g} x {g.size[1]:g} {case.data['units']['length']} rectangle")
+    )
     t.add_row("cracks / holes / notches", f"{len(g.cracks)} / {len(g.holes)} / {len(g.notches)}")
     console.print(t)
     console.print()
 
     bonded = int(np.count_nonzero(pairs.bonded))
-    length = case.data["units"]["length"]
+    length = escape(case.data["units"]["length"])
     t = _table("Particles and pairs")
     t.add_row("particles", f"{parts.count} ({parts.arrangement}, spacing {parts.spacing:g})")
     t.add_row("pairs", f"{pairs.count}")
@@ -146,7 +149,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         t.add_column(col)
     for s, sup in zip(model.constraints, case.supports):
         comps = ", ".join(f"{'xy'[c]} = {v:g}" for c, v in zip(s.components, s.values))
-        t.add_row(s.name, _region(sup.region), str(s.indices.size), comps)
+        t.add_row(escape(s.name), escape(_region(sup.region)), str(s.indices.size), comps)
     console.print(t)
     console.print()
 
@@ -189,12 +192,14 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     console.print()
 
     lf = setup.load_factors
-    length = case.data["units"]["length"]
+    length = escape(case.data["units"]["length"])
     loaded = next(s for s in model.constraints if s.name == setup.loaded_set)
     value = dict(zip(loaded.components, loaded.values))[setup.loaded_component]
     inc = np.diff(np.concatenate([[0.0], lf]))
     t = _table("Load stepping")
-    t.add_row("loaded set", f"'{setup.loaded_set}', {axis} displacement {value:g} at full load")
+    t.add_row(
+        "loaded set", escape(f"'{setup.loaded_set}', {axis} displacement {value:g} at full load")
+    )
     t.add_row("steps", f"{lf.size} (load factor {lf[0]:.4g} ... {lf[-1]:.4g})")
     t.add_row(
         "increment",
@@ -209,13 +214,15 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         if fr.enabled
         else "disabled",
     )
-    t.add_row("linear solver", f"{setup.linear_solver}")
+    t.add_row("linear solver", escape(f"{setup.linear_solver}"))
     nw = setup.newton
     t.add_row(
         "Newton",
         f"rtol {nw.rtol:g}, utol {nw.utol:g}, <= {nw.max_iterations} it, {nw.tangent} tangent",
     )
-    t.add_row("output", f"{setup.output.directory} (VTU every {setup.output.every} step(s))")
+    t.add_row(
+        "output", escape(f"{setup.output.directory} (VTU every {setup.output.every} step(s))")
+    )
     console.print(t)
 
 

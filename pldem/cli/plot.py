@@ -50,7 +50,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cols = read_csv_columns(history)
     except FileNotFoundError:
-        print(f"pldem: error: {directory} has no history.csv (not a pldem output?)", file=sys.stderr)
+        print(
+            f"pldem: error: {directory} has no history.csv (not a pldem output?)", file=sys.stderr
+        )
         return 2
     except (OSError, ValueError) as exc:
         print(f"pldem: error: cannot read {history}: {exc}", file=sys.stderr)

@@ -47,6 +47,7 @@ from ..loading import LoadHistoryRunner, StepRecord
 from ..output import (
     VTU_DIR,
     AtomicLogHandler,
+    BackgroundWriter,
     PvdEntry,
     atomic_write,
     history_text,
@@ -84,14 +85,10 @@ def build_parser() -> argparse.ArgumentParser:
         "(case.toml, run.log, history.csv, removals.csv, force_displacement.png, "
         "result.pvd, vtu/, checkpoint.npz).",
     )
-    p.add_argument(
-        "case", nargs="?", help="case file (TOML); default: the embedded paper case"
-    )
+    p.add_argument("case", nargs="?", help="case file (TOML); default: the embedded paper case")
     p.add_argument("-o", "--output", metavar="DIR", help="output directory (default: from case)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument(
-        "--resume", action="store_true", help="continue from DIR/checkpoint.npz"
-    )
+    g.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
     g.add_argument(
         "--force", action="store_true", help="wipe an existing output directory and restart"
     )
@@ -318,8 +315,9 @@ class RunSession:
 
     # -- writes ---------------------------------------------------------------
     def write_vtu(self, state: State) -> None:
+        """Queue the VTU of ``state``; :meth:`flush` waits for it before listing it."""
         name = vtu_name(state.step)
-        write_vtu(self.out / name, state_mesh(self.model, state))
+        self.writer.submit(write_vtu, self.out / name, state_mesh(self.model, state))
         self.vtu.append(PvdEntry(state.step, float(state.load_factor), name))
         self.last_written_step = state.step
 
@@ -328,8 +326,12 @@ class RunSession:
         now = time.perf_counter()
         if not force and now - self._last_flush < FLUSH_SECONDS:
             return
+        self.writer.wait()  # the PVD and the checkpoint list only VTUs already on disk
         atomic_write(self.out / "history.csv", history_text(self.rows))
-        atomic_write(self.out / "removals.csv", removals_text(self.runner.removals))
+        # removals of converged steps only: a step cut short by an interrupt has appended some
+        atomic_write(
+            self.out / "removals.csv", removals_text(self.runner.removals[: self.n_removals])
+        )
         atomic_write(self.out / "result.pvd", pvd_text(self.vtu))
         if force or self.resume_point is not self._saved_point:
             save_checkpoint(self.out / "checkpoint.npz", self.checkpoint(status, reason))
@@ -338,9 +340,7 @@ class RunSession:
         self._last_flush = time.perf_counter()
 
     def write_plot(self) -> None:
-        cols = {
-            k: np.array([float(r[k]) for r in self.rows]) for k in ("displacement", "reaction")
-        }
+        cols = {k: np.array([float(r[k]) for r in self.rows]) for k in ("displacement", "reaction")}
         plot_force_displacement(cols, self.out / "force_displacement.png", self.job.case.title)
 
     # -- logging --------------------------------------------------------------
@@ -464,6 +464,7 @@ class RunSession:
         pkg_log = logging.getLogger("pldem")
         saved = (pkg_log.level, pkg_log.propagate)
         self.log_handler = AtomicLogHandler(self.out / "run.log")
+        self.writer = BackgroundWriter()
         pkg_log.addHandler(self.log_handler)
         pkg_log.setLevel(logging.INFO)
         pkg_log.propagate = False  # the progress display owns stderr during the run
@@ -475,6 +476,8 @@ class RunSession:
             log.error("writing output failed: %s", exc)
             return EXIT_STOPPED
         finally:
+            with contextlib.suppress(OSError):
+                self.writer.close()
             self.guard.restore()
             pkg_log.removeHandler(self.log_handler)
             with contextlib.suppress(OSError):
@@ -497,6 +500,7 @@ class RunSession:
         try:
             with self.guard.critical():
                 self.runner = self.make_runner(progress)
+                self.n_removals = len(self.runner.removals)
                 self.log_header()
                 self.start()
                 self.flush(force=True)
@@ -504,12 +508,15 @@ class RunSession:
             with progress:
 
                 def on_event(kind: str, info: dict) -> None:
-                    log.info("cutback at load factor %.6g: %s", info["load_factor"], info["reason"])
+                    text = f"{kind} at load factor {info['load_factor']:.6g}: {info['reason']}"
+                    log.info("%s", text)
+                    progress.message(text)
 
                 for rec, st in self.runner.steps(on_event):
                     with self.guard.critical():
                         last = st
                         self.rows.append(rec.row())
+                        self.n_removals = len(self.runner.removals)
                         self.log_step(rec)
                         if st.step % every == 0:
                             self.write_vtu(st)
@@ -527,6 +534,11 @@ class RunSession:
                         self.step_hook(rec, st)
         except KeyboardInterrupt:
             interrupted = True
+        except OSError:
+            raise  # output trouble: reported by execute()
+        except Exception as exc:  # a crash in the solver: keep what converged, say why
+            self.guard.depth += 1
+            return self.finish_crashed(exc)
         self.guard.depth += 1  # from here on signals wait: the final writes must complete
         if interrupted:
             return self.finish_interrupted()
@@ -567,6 +579,18 @@ class RunSession:
             file=sys.stderr,
         )
         return EXIT_INTERRUPTED
+
+    def finish_crashed(self, exc: Exception) -> int:
+        log.error("run failed", exc_info=exc)
+        if self.resume_point is not None and getattr(self, "runner", None) is not None:
+            with contextlib.suppress(Exception):
+                self.flush("interrupted", force=True)
+        print(
+            f"pldem: error: run failed: {type(exc).__name__}: {exc} (traceback in "
+            f"{self.out / 'run.log'}; results and checkpoint up to the last converged step kept)",
+            file=sys.stderr,
+        )
+        return EXIT_STOPPED
 
     # -- summaries ------------------------------------------------------------
     def stats(self) -> tuple[float, float, int, int]:
@@ -619,4 +643,7 @@ def main(argv: Sequence[str] | None = None, *, step_hook: StepHook | None = None
     except (CaseError, RunError) as exc:
         print(f"pldem: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
+    except KeyboardInterrupt:  # while building the model: nothing written yet
+        print("pldem: interrupted before the run started", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return RunSession(job, quiet=args.quiet, step_hook=step_hook).execute()
