@@ -154,10 +154,10 @@ class TangentPattern:
         nf = model.layout.free.size
         pi, pj = model.pairs.i, model.pairs.j
         # node-level entries (row I, col J): pairs both ways plus the diagonal, in CSC order
-        I = np.concatenate([pi, pj, np.arange(n)])
-        J = np.concatenate([pj, pi, np.arange(n)])
-        order = np.lexsort((I, J))
-        Is, Js = I[order], J[order]
+        rows_n = np.concatenate([pi, pj, np.arange(n)])
+        cols_n = np.concatenate([pj, pi, np.arange(n)])
+        order = np.lexsort((rows_n, cols_n))
+        Is, Js = rows_n[order], cols_n[order]
         entry = np.empty_like(order)
         entry[order] = np.arange(order.size)
         e_ij, e_ji, e_diag = entry[:m], entry[m : 2 * m], entry[2 * m :]
@@ -236,4 +236,6 @@ class TangentPattern:
             data *= active[self.row_of_slot] & active[self.col_of_slot]
             scale = np.mean(data[self.diag_slot][active]) if np.any(active) else 1.0
             data[self.diag_slot[~active]] = scale
-        return sp.csc_matrix((data, self.indices, self.indptr.astype(np.int32)), shape=(self.n, self.n))
+        return sp.csc_matrix(
+            (data, self.indices, self.indptr.astype(np.int32)), shape=(self.n, self.n)
+        )

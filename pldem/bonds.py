@@ -7,7 +7,8 @@ Contract
 (the paper's "five times the average radius" for ``horizon = 5``).  Pairs whose
 connecting segment crosses a pre-crack are kept as *contact-only* pairs
 (``bonded = False``): they carry no cohesive bond but can still push on each
-other through the granular law.  The search uses ``scipy.spatial.cKDTree``;
+other through the granular law (2D cracks are segments, 3D cracks planar
+polygons, see :func:`pldem.geometry.crosses_any`).  The search uses ``scipy.spatial.cKDTree``;
 no O(n^2) loop.
 
 The pair list is fixed for a whole run (quasi-static, small displacements):
@@ -66,8 +67,15 @@ def find_pairs(
         The assembly.
     horizon : float
         Pair cut-off in mean radii: pairs with ``|X_i - X_j| <= horizon (r_i + r_j)/2``.
-    cracks : list of ndarray [2, 2], optional
-        Pre-crack segments (mm); pairs crossing one are contact-only.
+    cracks : list of ndarray, optional
+        Pre-cracks (mm): segments ``[2, 2]`` in 2D, planar polygons ``[k, 3]``
+        (k >= 3 corners in order) in 3D; pairs crossing one are contact-only.
+
+    Raises
+    ------
+    ValueError
+        For a non-positive horizon, or a crack of the wrong shape or a 3D crack
+        polygon that is not planar.
 
     Returns
     -------

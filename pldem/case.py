@@ -11,6 +11,11 @@ Contract
   the particles: a crack outside the body, an empty body, a support region
   that selects nothing, supports that leave a rigid-body motion free, nothing
   that loads the body.
+* 2D and 3D (``geometry.dim``): the body is a rectangle/box, a 2D polygon
+  outline with holes, or a mesh file (filled with the lattice, or one particle
+  per cell, :mod:`pldem.mesh_particles`).  A mesh file is read while parsing,
+  so a missing file or an unsupported cell type is a parse-time CaseError at
+  ``geometry.mesh``.
 * Every problem is a :class:`CaseError` whose message is one line naming the
   key (dotted path, ``material.E``, ``supports[0].region``) and its value.
   ``ValueError`` raised by the core constructors is re-raised as such.
@@ -24,7 +29,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -49,12 +54,24 @@ from .calibration import (
 from .case_schema import COMPONENTS, CaseError, validate
 from .constraints import DirichletSet
 from .equilibrium import NewtonOptions
-from .geometry import inside_circle, inside_polygon, segments_cross
+from .geometry import (
+    box_halfspaces,
+    convex_halfspaces,
+    inside_circle,
+    inside_convex,
+    inside_polygon,
+    ring_edges,
+    segment_point_distance,
+    segments_cross,
+    segments_cross_convex,
+    segments_cross_polygon,
+)
 from .linear_solvers import make_linear_solver
 from .loading import FractureOptions, SteppingOptions
+from .mesh_particles import MeshBody, cell_particles, fill_mesh, fill_polygon, read_mesh
 from .model import Model, build_model
 from .pair_laws import LennardJonesLaw
-from .particles import Particles, lattice_box
+from .particles import Particles, lattice_box, lattice_offsets
 
 __all__ = [
     "Case",
@@ -107,41 +124,82 @@ class ParticleSpec:
 
 @dataclass(frozen=True)
 class Crack:
-    """A pre-crack segment from ``start`` to ``end`` (mm)."""
+    """A pre-crack: the segment ``start`` -> ``end`` (2D, mm) or the planar polygon
+    ``vertices`` (3D, mm; then ``start``/``end`` are None)."""
 
-    start: tuple[float, float]
-    end: tuple[float, float]
+    start: tuple[float, ...] | None
+    end: tuple[float, ...] | None
+    vertices: tuple[tuple[float, ...], ...] = ()
+
+    def points(self) -> Array:
+        """The crack as an array: ``[2, 2]`` segment or ``[k, 3]`` polygon (mm)."""
+        if self.vertices:
+            return np.asarray(self.vertices, dtype=float)
+        return np.asarray([self.start, self.end], dtype=float)
+
+    def as_dict(self) -> dict:
+        """The TOML table it came from (for error messages)."""
+        if self.vertices:
+            return {"vertices": [list(v) for v in self.vertices]}
+        return {"start": list(self.start or ()), "end": list(self.end or ())}
 
 
 @dataclass(frozen=True)
 class Hole:
-    """A circular hole: ``center`` (mm), ``radius`` (mm)."""
+    """A circular (2D) or spherical (3D) hole: ``center`` (mm), ``radius`` (mm)."""
 
-    center: tuple[float, float]
+    center: tuple[float, ...]
     radius: float
 
 
 @dataclass(frozen=True)
 class Notch:
-    """A polygonal cut-out with corners ``vertices`` (mm)."""
+    """A cut-out: polygon corners ``vertices`` (2D), convex-hull points (3D), or the box
+    ``lower``..``upper`` (mm; then ``vertices`` is empty)."""
 
-    vertices: tuple[tuple[float, float], ...]
+    vertices: tuple[tuple[float, ...], ...]
+    lower: tuple[float, ...] | None = None
+    upper: tuple[float, ...] | None = None
+
+    @property
+    def is_box(self) -> bool:
+        """Whether the notch is an axis-aligned box."""
+        return self.lower is not None
+
+    def key(self, k: int) -> tuple[str, Any]:
+        """Case key and value naming this notch in error messages."""
+        if self.is_box:
+            return f"geometry.notches[{k}]", {
+                "lower": list(self.lower or ()),
+                "upper": list(self.upper or ()),
+            }
+        return f"geometry.notches[{k}].vertices", [list(v) for v in self.vertices]
 
 
 @dataclass(frozen=True)
 class Geometry:
-    """``[geometry]``: the rectangle ``lower``..``upper`` (mm) and its edits."""
+    """``[geometry]``: the body's bounding box ``lower``..``upper`` (mm) and its edits.
 
-    lower: tuple[float, float]
-    upper: tuple[float, float]
+    The body is the box itself (``outline`` and ``mesh`` empty), the 2D polygon
+    with holes ``outline`` (rings, even-odd rule), or the ``mesh`` read from
+    ``mesh_path`` (``mesh_mode`` ``"fill"`` or ``"cells"``).
+    """
+
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
     cracks: tuple[Crack, ...]
     holes: tuple[Hole, ...]
     notches: tuple[Notch, ...]
+    dim: int = 2
+    outline: tuple[tuple[tuple[float, float], ...], ...] = ()
+    mesh_path: str | None = None
+    mesh_mode: str = "fill"
+    mesh: MeshBody | None = field(default=None, compare=False, repr=False)
 
     @property
-    def size(self) -> tuple[float, float]:
-        """Width and height (mm)."""
-        return (self.upper[0] - self.lower[0], self.upper[1] - self.lower[1])
+    def size(self) -> tuple[float, ...]:
+        """Extent along each axis (mm): width, height (and depth in 3D)."""
+        return tuple(u - lo for lo, u in zip(self.lower, self.upper))
 
 
 @dataclass(frozen=True)
@@ -159,13 +217,14 @@ class Potential:
 class Support:
     """One ``[[supports]]`` table.
 
-    ``region`` is an edge/corner name or a box ``(xmin, xmax, ymin, ymax)`` (mm);
-    ``components`` the prescribed axes (0 = x, 1 = y) and ``values`` their
-    displacement at load factor 1 (mm), fixed components having 0.
+    ``region`` is a face/edge/corner name or a box ``(xmin, xmax, ymin, ymax)``
+    (2D) / ``(xmin, xmax, ymin, ymax, zmin, zmax)`` (3D) (mm); ``components``
+    the prescribed axes (0 = x, 1 = y, 2 = z) and ``values`` their displacement
+    at load factor 1 (mm), fixed components having 0.
     """
 
     name: str
-    region: str | tuple[float, float, float, float]
+    region: str | tuple[float, ...]
     components: tuple[int, ...]
     values: tuple[float, ...]
 
@@ -344,40 +403,115 @@ def default_case() -> Case:
     return parse_case(default_case_text(), DEFAULT_CASE)
 
 
-def _point(p: list[float]) -> tuple[float, float]:
-    return (float(p[0]), float(p[1]))
+def _point(p: list[float]) -> tuple[float, ...]:
+    return tuple(float(x) for x in p)
+
+
+def _mesh_file(value: str, source: str) -> Path:
+    """Path of ``geometry.mesh``: relative names are taken from the case file's directory."""
+    path = Path(value).expanduser()
+    if not path.is_absolute() and not source.startswith("<"):
+        path = Path(source).parent / path
+    return path
+
+
+def _read_mesh(g: dict, source: str, dim: int) -> MeshBody:
+    path = _mesh_file(g["mesh"], source)
+    try:
+        return read_mesh(path, dim)
+    except FileNotFoundError:
+        raise CaseError(f"mesh file not found ({path})", "geometry.mesh", g["mesh"]) from None
+    except (ValueError, OSError) as exc:
+        raise CaseError(str(exc), "geometry.mesh", g["mesh"]) from None
+
+
+def _estimate_count(arrangement: str, size: tuple[float, ...], spacing: float) -> float:
+    """Upper estimate of the sites of ``arrangement`` in a box of extent ``size`` (mm)."""
+    if arrangement == "triangular":  # rows sqrt(3)/2 spacing apart (the 2D estimate as before)
+        return (size[0] / spacing + 1.0) * (size[1] / (spacing * math.sqrt(3.0) / 2.0) + 1.0)
+    _, cell = lattice_offsets(arrangement)
+    # sites per unit spacing^dim is 1 / cell; the +1 per axis covers the faces
+    return math.prod(s / spacing + 1.0 for s in size) / cell
 
 
 def _sections(data: dict, text: str, source: str) -> Case:
     """Typed sections of validated data, plus the checks that combine sections."""
     g = data["geometry"]
-    if "lower" in g:
+    dim = g["dim"]
+    mesh = _read_mesh(g, source, dim) if "mesh" in g else None
+    outline = tuple(tuple(_point(v) for v in r["vertices"]) for r in g.get("outline", []))
+    if mesh is not None:
+        lo_a, up_a = mesh.bounds
+        lower, upper = tuple(map(float, lo_a)), tuple(map(float, up_a))
+    elif outline:
+        pts = np.concatenate([np.asarray(r) for r in outline])
+        lower, upper = tuple(map(float, pts.min(axis=0))), tuple(map(float, pts.max(axis=0)))
+    elif "lower" in g:
         lower, upper = _point(g["lower"]), _point(g["upper"])
     else:
         lower = _point(g["origin"])
         upper = (lower[0] + g["width"], lower[1] + g["height"])
-    width, height = upper[0] - lower[0], upper[1] - lower[1]
-    if not (math.isfinite(width) and math.isfinite(height) and width > 0 and height > 0):
-        raise CaseError("the rectangle's size overflows", "geometry", g)
+    size = tuple(u - lo for lo, u in zip(lower, upper))
+    if not all(math.isfinite(s) and s > 0 for s in size):
+        what = "the mesh" if mesh is not None else "the outline" if outline else "the rectangle"
+        raise CaseError(f"{what}'s size is zero or overflows", "geometry", g)
     geometry = Geometry(
         lower,
         upper,
-        tuple(Crack(_point(c["start"]), _point(c["end"])) for c in g["cracks"]),
+        tuple(
+            Crack(_point(c["start"]), _point(c["end"]))
+            if "start" in c
+            else Crack(None, None, tuple(_point(v) for v in c["vertices"]))
+            for c in g["cracks"]
+        ),
         tuple(Hole(_point(h["center"]), h["radius"]) for h in g["holes"]),
-        tuple(Notch(tuple(_point(v) for v in n["vertices"])) for n in g["notches"]),
+        tuple(
+            Notch(tuple(_point(v) for v in n["vertices"]))
+            if "vertices" in n
+            else Notch((), _point(n["lower"]), _point(n["upper"]))
+            for n in g["notches"]
+        ),
+        dim=dim,
+        outline=outline,
+        mesh_path=str(_mesh_file(g["mesh"], source)) if mesh is not None else None,
+        mesh_mode=g.get("mesh_mode", "fill"),
+        mesh=mesh,
     )
+    for k, notch in enumerate(geometry.notches):
+        if not notch.is_box and dim == 3:
+            try:
+                convex_halfspaces(notch.vertices)
+            except ValueError as exc:
+                raise CaseError(str(exc), *notch.key(k)) from None
 
     p = data["particles"]
-    if "count" in p:
-        spacing = width / (p["count"] - 1)
-        spacing_key, spacing_value = "particles.count", p["count"]
+    cells = mesh is not None and geometry.mesh_mode == "cells"
+    if cells:
+        assert mesh is not None
+        if not mesh.volume_cells:
+            raise CaseError(
+                "mesh_mode = 'cells' needs volume cells (triangles/quads in 2D, tetrahedra/"
+                "hexahedra in 3D); this mesh has only boundary cells: use mesh_mode = 'fill'",
+                "geometry.mesh",
+                g["mesh"],
+            )
+        try:
+            body = cell_particles(mesh, data["material"]["thickness"], p["arrangement"])
+        except ValueError as exc:
+            raise CaseError(str(exc), "geometry.mesh", g["mesh"]) from None
+        spacing = body.spacing
+        spacing_key, spacing_value = "geometry.mesh", g["mesh"]
+        estimate = float(mesh.cell_count)
     else:
-        spacing = p["spacing"]
-        spacing_key, spacing_value = "particles.spacing", spacing
+        if "count" in p:
+            spacing = size[0] / (p["count"] - 1)
+            spacing_key, spacing_value = "particles.count", p["count"]
+        else:
+            spacing = p["spacing"]
+            spacing_key, spacing_value = "particles.spacing", spacing
+        # Estimate the count before allocating: a stray exponent must not hang the machine.
+        estimate = _estimate_count(p["arrangement"], size, spacing)
     particles = ParticleSpec(p["arrangement"], float(spacing), p["max_count"])
-    # Estimate the count before allocating anything: a stray exponent must not hang the machine.
-    row = spacing * (math.sqrt(3.0) / 2.0 if particles.arrangement == "triangular" else 1.0)
-    estimate = (width / spacing + 1.0) * (height / row + 1.0)
     if not estimate <= particles.max_count:
         raise CaseError(
             f"gives about {estimate:.3g} particles, more than particles.max_count = "
@@ -403,7 +537,7 @@ def _sections(data: dict, text: str, source: str) -> Case:
     for s in data["supports"]:
         region = s["region"]
         if isinstance(region, dict):
-            region = (region["xmin"], region["xmax"], region["ymin"], region["ymax"])
+            region = tuple(region[f"{a}{e}"] for a in COMPONENTS[:dim] for e in ("min", "max"))
         comps = [(COMPONENTS.index(c), 0.0) for c in s["fixed"]]
         comps += [(COMPONENTS.index(c), float(v)) for c, v in s["displacement"].items()]
         comps.sort()
@@ -482,31 +616,64 @@ def _core(key: str, factory: Any, *args: Any) -> Any:
 
 
 # -- building ------------------------------------------------------------------
-def _segment_point_distance(p: Array, q: Array, c: Array) -> Array:
-    """Distance from point ``c`` [2] to each segment ``p[k] -> q[k]`` ([m, 2]), mm."""
-    d = q - p
-    dd = np.einsum("md,md->m", d, d)
-    t = np.clip(np.einsum("md,md->m", c[None, :] - p, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
-    return np.linalg.norm(p + t[:, None] * d - c[None, :], axis=1)
+def _body_particles(case: Case) -> Particles:
+    """The particles of the body before holes and notches: lattice box, outline or mesh."""
+    g, ps, t = case.geometry, case.particles, case.material.thickness
+    try:
+        if g.mesh is not None and g.mesh_mode == "cells":
+            return cell_particles(g.mesh, t, ps.arrangement)
+        if g.mesh is not None:
+            return fill_mesh(g.mesh, ps.arrangement, ps.spacing, t)
+        if g.outline:
+            return fill_polygon(list(g.outline), ps.arrangement, ps.spacing, t)
+        return lattice_box(ps.arrangement, g.lower, g.upper, ps.spacing, t)
+    except ValueError as exc:
+        key = "geometry.mesh" if g.mesh is not None else "particles"
+        value = g.mesh_path if g.mesh is not None else CaseError._NO_VALUE
+        raise CaseError(str(exc), key, value) from None
+
+
+def _notch_inside(notch: Notch, x: Array) -> NDArray[np.bool_]:
+    if notch.is_box:
+        return inside_convex(x, box_halfspaces(notch.lower, notch.upper))
+    if x.shape[1] == 2:
+        return inside_polygon(x, notch.vertices)
+    return inside_convex(x, convex_halfspaces(notch.vertices))
+
+
+def _notch_cuts(notch: Notch, p: Array, q: Array) -> NDArray[np.bool_]:
+    """Bonds that run through a notch (its boundary is crossed or its interior entered)."""
+    if notch.is_box:
+        return segments_cross_convex(p, q, box_halfspaces(notch.lower, notch.upper))
+    if p.shape[1] == 3:
+        return segments_cross_convex(p, q, convex_halfspaces(notch.vertices))
+    v = np.asarray(notch.vertices)
+    cut = np.zeros(p.shape[0], dtype=bool)
+    for a, b in zip(v, np.roll(v, -1, axis=0)):  # a few edges, each vectorised over bonds
+        cut |= segments_cross(p, q, a, b)
+    return cut
 
 
 def build_body(case: Case) -> tuple[Particles, PairTable]:
     """Particles and pair table of the case's body (lattice minus holes/notches, cracks cut).
 
-    Bonds whose straight segment crosses a crack, passes through a hole or
-    crosses a notch's boundary are not created (contact-only pairs): their
-    line of action would run through empty space.
+    Bonds whose straight segment crosses a crack, passes through a hole,
+    crosses a notch's boundary or an outline edge are not created
+    (contact-only pairs): their line of action would run through empty space.
 
     Raises
     ------
     CaseError
         For an empty body, a hole/notch/crack that touches nothing, or a body without bonds.
     """
-    g, ps, pot = case.geometry, case.particles, case.potential
-    try:
-        lattice = lattice_box(ps.arrangement, g.lower, g.upper, ps.spacing, case.material.thickness)
-    except ValueError as exc:
-        raise CaseError(str(exc), "particles") from None
+    g, pot = case.geometry, case.potential
+    lattice = _body_particles(case)
+    if lattice.count == 0:
+        raise CaseError(
+            "the body holds no particle: the spacing is larger than the body",
+            "geometry.mesh" if g.mesh is not None else "geometry",
+            g.mesh_path if g.mesh is not None else CaseError._NO_VALUE,
+        )
     keep = np.ones(lattice.count, dtype=bool)
     for k, hole in enumerate(g.holes):
         inside = inside_circle(lattice.positions, hole.center, hole.radius)
@@ -518,12 +685,11 @@ def build_body(case: Case) -> tuple[Particles, PairTable]:
             )
         keep &= ~inside
     for k, notch in enumerate(g.notches):
-        inside = inside_polygon(lattice.positions, notch.vertices)
+        inside = _notch_inside(notch, lattice.positions)
         if not inside.any():
             raise CaseError(
                 "removes no particle (outside the body or thinner than the spacing)",
-                f"geometry.notches[{k}].vertices",
-                [list(v) for v in notch.vertices],
+                *notch.key(k),
             )
         keep &= ~inside
     if not keep.any():
@@ -543,23 +709,34 @@ def build_body(case: Case) -> tuple[Particles, PairTable]:
     p, q = x[pairs.i], x[pairs.j]
     bonded = pairs.bonded.copy()
     for k, crack in enumerate(g.cracks):
-        cut = segments_cross(p, q, crack.start, crack.end)
+        pts = crack.points()
+        if g.dim == 2:
+            cut = segments_cross(p, q, pts[0], pts[1])
+        else:
+            cut = segments_cross_polygon(p, q, pts)
         if not cut.any():
             raise CaseError(
                 "cuts no bond: the crack lies outside the body",
                 f"geometry.cracks[{k}]",
-                {"start": list(crack.start), "end": list(crack.end)},
+                crack.as_dict(),
             )
         bonded &= ~cut
     for hole in g.holes:
-        bonded &= ~(_segment_point_distance(p, q, np.asarray(hole.center)) < hole.radius)
+        bonded &= ~(segment_point_distance(p, q, np.asarray(hole.center)) < hole.radius)
     for notch in g.notches:
-        v = np.asarray(notch.vertices)
-        for a, b in zip(v, np.roll(v, -1, axis=0)):
-            bonded &= ~segments_cross(p, q, a, b)
+        bonded &= ~_notch_cuts(notch, p, q)
+    if g.outline:
+        # re-entrant corners and slits of the outline must not be bridged by bonds
+        a, b = ring_edges(list(g.outline))
+        for e0, e1 in zip(a, b):
+            bonded &= ~segments_cross(p, q, e0, e1)
     if not bonded.any():
         raise CaseError("the body has no bond", "potential.horizon", pot.horizon)
-    if pairs.length.min() < 0.5 * ps.spacing:
+    if pairs.length.min() < 0.5 * particles.spacing * (0.2 if g.mesh_mode == "cells" else 1.0):
+        if g.mesh is not None and g.mesh_mode == "cells":
+            raise CaseError(
+                "two mesh cells have (almost) the same centroid", "geometry.mesh", g.mesh_path
+            )
         raise CaseError(
             "particles coincide in round-off; move the rectangle nearer the origin",
             "geometry.lower",
@@ -568,78 +745,92 @@ def build_body(case: Case) -> tuple[Particles, PairTable]:
     return particles, PairTable(pairs.i, pairs.j, pairs.length, bonded)
 
 
+FACE_NAMES = (("left", "right"), ("bottom", "top"), ("back", "front"))
+"""Names of the low/high faces along x, y and z."""
+
+
 def _region_indices(particles: Particles, region: str | tuple, spacing: float) -> IndexArray:
-    """Particles selected by an edge/corner name or a box (inclusive, round-off tolerant)."""
+    """Particles selected by a face/edge/corner name or a box (inclusive, round-off tolerant).
+
+    A name selects the outermost particle layer on each named side of the
+    particle cloud (intersected).  A name that names every axis (``top_right``
+    in 2D, ``bottom_left_back`` in 3D) is a corner: the one particle nearest
+    that corner of the bounding box; a 3D name of two faces is the edge line.
+    """
     x = particles.positions
+    dim = x.shape[1]
     if isinstance(region, tuple):
-        xmin, xmax, ymin, ymax = region
         eps = 1e-9 * spacing
-        sel = (
-            (x[:, 0] >= xmin - eps)
-            & (x[:, 0] <= xmax + eps)
-            & (x[:, 1] >= ymin - eps)
-            & (x[:, 1] <= ymax + eps)
-        )
+        sel = np.ones(x.shape[0], dtype=bool)
+        for d in range(dim):
+            sel &= (x[:, d] >= region[2 * d] - eps) & (x[:, d] <= region[2 * d + 1] + eps)
         return np.flatnonzero(sel)
     # The outermost layer of particles: rows of a triangular lattice are staggered by
-    # half a spacing along x, so its left/right layers are half a spacing thick.
+    # half a spacing along x, so its left/right layers are half a spacing thick.  Mesh
+    # centroids are irregular: their layer is half a (mean) spacing thick.
     staggered = particles.arrangement == "triangular"
-    tol_x = (0.5 if staggered else 0.25) * spacing * (1.0 + 1e-6)
-    tol_y = 0.25 * spacing
+    irregular = particles.arrangement == "custom"
+    tol = np.full(dim, (0.5 if irregular else 0.25) * spacing)
+    if staggered:
+        tol[0] = 0.5 * spacing * (1.0 + 1e-6)
     lo, hi = x.min(axis=0), x.max(axis=0)
     sel = np.ones(x.shape[0], dtype=bool)
-    if "bottom" in region:
-        sel &= x[:, 1] <= lo[1] + tol_y
-    if "top" in region:
-        sel &= x[:, 1] >= hi[1] - tol_y
-    if "left" in region:
-        sel &= x[:, 0] <= lo[0] + tol_x
-    if "right" in region:
-        sel &= x[:, 0] >= hi[0] - tol_x
+    named = np.zeros(dim, dtype=bool)
+    corner = lo.copy()
+    parts = region.split("_")
+    for d in range(dim):
+        low, high = FACE_NAMES[d]
+        if low in parts:
+            sel &= x[:, d] <= lo[d] + tol[d]
+            named[d] = True
+        elif high in parts:
+            sel &= x[:, d] >= hi[d] - tol[d]
+            named[d], corner[d] = True, hi[d]
     idx = np.flatnonzero(sel)
-    if "_" in region and idx.size > 1:
+    if named.all() and idx.size > 1:
         # a corner is one particle: the one nearest the corner of the bounding box
-        corner = np.array(
-            [hi[0] if "right" in region else lo[0], hi[1] if "top" in region else lo[1]]
-        )
         idx = idx[[np.argmin(np.linalg.norm(x[idx] - corner, axis=1))]]
     return idx
 
 
 def _constraints(case: Case, particles: Particles) -> tuple[DirichletSet, ...]:
     sets = []
+    names = [f"{a}{e}" for a in COMPONENTS[: particles.dim] for e in ("min", "max")]
     for k, s in enumerate(case.supports):
         idx = _region_indices(particles, s.region, case.particles.spacing)
         if idx.size == 0:
-            value: Any = (
-                s.region
-                if isinstance(s.region, str)
-                else dict(zip(("xmin", "xmax", "ymin", "ymax"), s.region))
-            )
+            value: Any = s.region if isinstance(s.region, str) else dict(zip(names, s.region))
             raise CaseError("selects no particle", f"supports[{k}].region", value)
         sets.append(_core(f"supports[{k}]", DirichletSet, s.name, idx, s.components, s.values))
     return tuple(sets)
 
 
 def _check_rigid_modes(sets: tuple[DirichletSet, ...], particles: Particles) -> None:
-    """Refuse supports that leave the body free to translate or rotate as a rigid body."""
-    rows = []
+    """Refuse supports that leave the body free to translate or rotate as a rigid body.
+
+    The rigid modes (``dim`` translations, 1 rotation in 2D, 3 in 3D) are
+    evaluated on the prescribed degrees of freedom: the supports hold them all
+    when that matrix has full column rank.
+    """
+    dim = particles.dim
     centre = particles.positions.mean(axis=0)
-    for s in sets:
-        rel = particles.positions[s.indices] - centre
-        for c in s.components:
-            # rigid modes (tx, ty, rotation) evaluated on the prescribed DOFs
-            rot = -rel[:, 1] if c == 0 else rel[:, 0]
-            rows.append(np.stack([np.full(len(rel), c == 0), np.full(len(rel), c == 1), rot], 1))
-    R = np.concatenate(rows).astype(float)
     scale = float(np.abs(particles.positions - centre).max()) or 1.0
-    R[:, 2] /= scale
-    for c, axis in enumerate(COMPONENTS):
+    axes = [(0, 1)] if dim == 2 else [(1, 2), (2, 0), (0, 1)]  # rotation planes
+    rows = []
+    for s in sets:
+        rel = (particles.positions[s.indices] - centre) / scale
+        for c in s.components:
+            cols = [np.full(len(rel), float(c == d)) for d in range(dim)]
+            for a, b in axes:  # rotation in the (a, b) plane: u_a = -rel_b, u_b = rel_a
+                cols.append(-rel[:, b] if c == a else rel[:, a] if c == b else np.zeros(len(rel)))
+            rows.append(np.stack(cols, axis=1))
+    R = np.concatenate(rows)
+    for c, axis in enumerate(COMPONENTS[:dim]):
         if not R[:, c].any():
             raise CaseError(
                 f"no support holds {axis}: the body is free to translate along {axis}", "supports"
             )
-    if np.linalg.matrix_rank(R, tol=1e-9 * math.sqrt(R.shape[0])) < 3:
+    if np.linalg.matrix_rank(R, tol=1e-9 * math.sqrt(R.shape[0])) < R.shape[1]:
         raise CaseError(
             "the supports leave the body free to rotate; prescribe more components", "supports"
         )
@@ -677,7 +868,10 @@ def _calibration_key(message: str) -> str:
 
 
 def _check_lattice_stable(case: Case) -> None:
-    """Refuse a horizon whose lattice has a zero-energy strain (no shear stiffness)."""
+    """Refuse a horizon whose lattice has a zero-energy strain (no shear stiffness).
+
+    Mesh-cell particles are checked as the lattice they are calibrated as.
+    """
     ps, pot = case.particles, case.potential
     offsets = neighbour_offsets(ps.arrangement, ps.spacing, pot.horizon)
     C = voigt(elasticity_tensor(offsets, 1.0, site_volume(ps.arrangement, ps.spacing)))

@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from .equilibrium import NewtonOptions
+from .geometry import polygon_plane
 from .linear_solvers import SOLVERS
 from .loading import FractureOptions, SteppingOptions
 
@@ -228,26 +229,38 @@ class String(Spec):
 
 @dataclass(frozen=True)
 class Point(Spec):
-    """A 2D point ``[x, y]`` of finite numbers (mm)."""
+    """A point ``[x, y]`` or ``[x, y, z]`` of finite numbers (mm).
 
-    kind = "array [x, y]"
+    Whether it has the model's dimension (``geometry.dim``) is checked by the
+    geometry rule, which knows the dimension.
+    """
+
+    kind = "array [x, y] or [x, y, z]"
 
     def check(self, value: Any, key: str) -> list[float]:
-        if not isinstance(value, list) or len(value) != 2:
-            raise CaseError("expected a point [x, y] of two numbers", key, value)
+        if not isinstance(value, list) or len(value) not in (2, 3):
+            raise CaseError("expected a point [x, y] (or [x, y, z] in 3D) of numbers", key, value)
         return [Number().check(v, f"{key}[{k}]") for k, v in enumerate(value)]
 
 
 @dataclass(frozen=True)
 class Polygon(Spec):
-    """At least three 2D points ``[[x, y], ...]`` (mm)."""
+    """At least ``min_points`` points ``[[x, y], ...]`` or ``[[x, y, z], ...]`` (mm)."""
 
-    kind = "array of [x, y] (>= 3)"
+    min_points: int = 3
+    kind = "array of points (>= 3)"
 
     def check(self, value: Any, key: str) -> list[list[float]]:
-        if not isinstance(value, list) or len(value) < 3:
-            raise CaseError("expected a polygon [[x, y], ...] of at least 3 points", key, value)
-        return [Point().check(v, f"{key}[{k}]") for k, v in enumerate(value)]
+        if not isinstance(value, list) or len(value) < self.min_points:
+            raise CaseError(
+                f"expected a polygon [[x, y], ...] of at least {self.min_points} points",
+                key,
+                value,
+            )
+        points = [Point().check(v, f"{key}[{k}]") for k, v in enumerate(value)]
+        if len({len(v) for v in points}) > 1:
+            raise CaseError("mixes 2D and 3D points", key, value)
+        return points
 
 
 @dataclass(frozen=True)
@@ -398,13 +411,15 @@ def _copy(value: Any) -> Any:
 
 # -- cross-key rules -----------------------------------------------------------
 def _particles_rule(raw: dict, out: dict, key: str) -> None:
-    if ("spacing" in raw) == ("count" in raw):
+    # "neither" is allowed here for one-particle-per-cell meshes; _dimension_rule decides
+    if "spacing" in raw and "count" in raw:
         raise CaseError("give exactly one of 'spacing' and 'count'", key)
 
 
 def _geometry_rule(raw: dict, out: dict, key: str) -> None:
     sized = "width" in raw or "height" in raw
     boxed = "lower" in raw or "upper" in raw
+    dim = out["dim"]
     if sized and boxed:
         raise CaseError("give either width/height (with origin) or lower/upper, not both", key)
     if sized and not ("width" in raw and "height" in raw):
@@ -415,28 +430,141 @@ def _geometry_rule(raw: dict, out: dict, key: str) -> None:
     if boxed and not ("lower" in raw and "upper" in raw):
         missing = "upper" if "lower" in raw else "lower"
         raise CaseError("required key is missing (lower and upper go together)", join(key, missing))
-    if not sized and not boxed:
-        raise CaseError("give the rectangle as width/height or as lower/upper", key)
+    sources = [
+        name
+        for name, given in (
+            ("rectangle", sized or boxed),
+            ("outline", bool(raw.get("outline"))),
+            ("mesh", "mesh" in raw),
+        )
+        if given
+    ]
+    if not sources:
+        raise CaseError(
+            "give the rectangle as width/height or as lower/upper (or an outline or a mesh)", key
+        )
+    if len(sources) > 1:
+        raise CaseError(f"give one body, not {' and '.join(sources)}", key)
     if "origin" in raw and not sized:
         raise CaseError("'origin' only goes with width/height", join(key, "origin"), raw["origin"])
+    if sized and dim == 3:
+        raise CaseError("a 3D box is given as lower/upper", join(key, "width"), raw["width"])
+    if "outline" in raw and dim == 3:
+        raise CaseError(
+            "an outline is a 2D polygon; a 3D body is a box or a mesh", join(key, "outline")
+        )
+    if "mesh_mode" in raw and "mesh" not in raw:
+        raise CaseError(
+            "'mesh_mode' only goes with a mesh", join(key, "mesh_mode"), raw["mesh_mode"]
+        )
+    _check_dims(out, key, dim)
     if boxed:
         lo, up = out["lower"], out["upper"]
-        for d, axis in enumerate("xy"):
+        for d, axis in enumerate("xyz"[:dim]):
             if not up[d] > lo[d]:
                 raise CaseError(
                     f"upper {axis} must exceed lower {axis} ({lo[d]:g})", join(key, "upper"), up
                 )
-    else:
+    elif sized:
         out.setdefault("origin", [0.0, 0.0])
 
 
+def _check_dims(out: dict, key: str, dim: int) -> None:
+    """Every point of the geometry has ``dim`` coordinates; cracks fit the dimension."""
+
+    def point(path: str, value: list) -> None:
+        if len(value) != dim:
+            raise CaseError(
+                f"expected a point of {dim} coordinates (geometry.dim = {dim})", path, value
+            )
+
+    for name in ("origin", "lower", "upper"):
+        if name in out:
+            point(join(key, name), out[name])
+    for k, ring in enumerate(out.get("outline", [])):
+        for i, v in enumerate(ring["vertices"]):
+            point(join(key, f"outline[{k}].vertices[{i}]"), v)
+    for k, crack in enumerate(out["cracks"]):
+        path = join(key, f"cracks[{k}]")
+        if dim == 2 and "vertices" in crack:
+            raise CaseError(
+                "a 2D crack is a segment start/end; vertices are for 3D crack polygons",
+                join(path, "vertices"),
+                crack["vertices"],
+            )
+        if dim == 3 and "start" in crack:
+            raise CaseError(
+                "a 3D crack is a planar polygon: give its vertices",
+                join(path, "start"),
+                crack["start"],
+            )
+        for name in ("start", "end"):
+            if name in crack:
+                point(join(path, name), crack[name])
+        if "vertices" in crack:
+            for i, v in enumerate(crack["vertices"]):
+                point(join(path, f"vertices[{i}]"), v)
+            try:
+                polygon_plane(crack["vertices"])
+            except ValueError as exc:
+                raise CaseError(str(exc), join(path, "vertices"), crack["vertices"]) from None
+    for k, hole in enumerate(out["holes"]):
+        point(join(key, f"holes[{k}].center"), hole["center"])
+    for k, notch in enumerate(out["notches"]):
+        path = join(key, f"notches[{k}]")
+        for name in ("lower", "upper"):
+            if name in notch:
+                point(join(path, name), notch[name])
+        if "vertices" in notch:
+            for i, v in enumerate(notch["vertices"]):
+                point(join(path, f"vertices[{i}]"), v)
+            if dim == 3 and len(notch["vertices"]) < 4:
+                raise CaseError(
+                    "a 3D notch is the convex hull of at least 4 points",
+                    join(path, "vertices"),
+                    notch["vertices"],
+                )
+
+
 def _crack_rule(raw: dict, out: dict, key: str) -> None:
-    if out["start"] == out["end"]:
-        raise CaseError("a crack needs two distinct end points", join(key, "end"), out["end"])
+    segment = "start" in raw or "end" in raw
+    if segment and "vertices" in raw:
+        raise CaseError("give start/end (2D) or vertices (3D), not both", join(key, "vertices"))
+    if not segment and "vertices" not in raw:
+        raise CaseError(
+            "required key is missing (a 2D crack has start and end)", join(key, "start")
+        )
+    if segment:
+        for name, other in (("start", "end"), ("end", "start")):
+            if name not in raw:
+                raise CaseError(
+                    f"required key is missing ({name} and {other} go together)", join(key, name)
+                )
+        if out["start"] == out["end"]:
+            raise CaseError("a crack needs two distinct end points", join(key, "end"), out["end"])
+
+
+def _notch_rule(raw: dict, out: dict, key: str) -> None:
+    boxed = "lower" in raw or "upper" in raw
+    if boxed and "vertices" in raw:
+        raise CaseError("give vertices or lower/upper, not both", join(key, "vertices"))
+    if not boxed and "vertices" not in raw:
+        raise CaseError(
+            "required key is missing (or give a box lower/upper)", join(key, "vertices")
+        )
+    if boxed:
+        for name, other in (("lower", "upper"), ("upper", "lower")):
+            if name not in raw:
+                raise CaseError(
+                    f"required key is missing ({name} and {other} go together)", join(key, name)
+                )
+        lo, up = out["lower"], out["upper"]
+        if len(lo) != len(up) or not all(u > v for u, v in zip(up, lo)):
+            raise CaseError("must exceed lower in every coordinate", join(key, "upper"), up)
 
 
 def _box_rule(raw: dict, out: dict, key: str) -> None:
-    for axis in "xy":
+    for axis in "xyz":
         lo, hi = out[f"{axis}min"], out[f"{axis}max"]
         if lo > hi:
             raise CaseError(f"{axis}max must be >= {axis}min ({lo:g})", join(key, f"{axis}max"), hi)
@@ -469,6 +597,61 @@ def _loading_rule(raw: dict, out: dict, key: str) -> None:
                 )
 
 
+def _top_rule(raw: dict, out: dict, key: str) -> None:
+    _loaded_set_rule(raw, out, key)
+    _dimension_rule(raw, out, key)
+
+
+def _dimension_rule(raw: dict, out: dict, key: str) -> None:
+    """Checks that combine ``geometry.dim`` with the other sections."""
+    g = out["geometry"]
+    dim = g["dim"]
+    p = out["particles"]
+    lattices = LATTICES[dim]
+    if "arrangement" not in p:
+        p["arrangement"] = lattices[0]
+    elif p["arrangement"] not in lattices:
+        raise CaseError(
+            f"is not a {dim}D lattice (geometry.dim = {dim}); choose one of {', '.join(lattices)}",
+            "particles.arrangement",
+            p["arrangement"],
+        )
+    cells = "mesh" in g and g["mesh_mode"] == "cells"
+    given = [name for name in ("spacing", "count") if name in p]
+    if cells and given:
+        raise CaseError(
+            "not used with geometry.mesh_mode = 'cells': the mesh cells are the particles",
+            f"particles.{given[0]}",
+            p[given[0]],
+        )
+    if not cells and not given:
+        raise CaseError("give exactly one of 'spacing' and 'count'", "particles")
+    if dim == 3:
+        return
+    for k, s in enumerate(out["supports"]):
+        region = s["region"]
+        if isinstance(region, str) and ("front" in region or "back" in region):
+            raise CaseError(
+                "front/back faces need geometry.dim = 3", f"supports[{k}].region", region
+            )
+        if isinstance(region, dict):
+            for end in ("zmin", "zmax"):
+                if math.isfinite(region[end]):
+                    raise CaseError(
+                        "z bounds need geometry.dim = 3", f"supports[{k}].region.{end}", region[end]
+                    )
+        for i, c in enumerate(s["fixed"]):
+            if c not in COMPONENTS[:dim]:
+                raise CaseError(
+                    "the z component needs geometry.dim = 3", f"supports[{k}].fixed[{i}]", c
+                )
+        for c, v in s["displacement"].items():
+            if c not in COMPONENTS[:dim]:
+                raise CaseError(
+                    "the z component needs geometry.dim = 3", f"supports[{k}].displacement.{c}", v
+                )
+
+
 def _loaded_set_rule(raw: dict, out: dict, key: str) -> None:
     names = [s["name"] for s in out["supports"]]
     for k, name in enumerate(names):
@@ -484,7 +667,20 @@ def _loaded_set_rule(raw: dict, out: dict, key: str) -> None:
 # -- the schema ----------------------------------------------------------------
 POSITIVE = Number(0.0, open_low=True)
 EDGES = ("bottom", "top", "left", "right", "bottom_left", "bottom_right", "top_left", "top_right")
-COMPONENTS = ("x", "y")
+FACES_3D = (
+    ("front", "back")
+    + tuple(f"{a}_{b}" for a in ("bottom", "top", "left", "right") for b in ("front", "back"))
+    + tuple(
+        f"{a}_{b}_{c}"
+        for a in ("bottom", "top")
+        for b in ("left", "right")
+        for c in ("front", "back")
+    )
+)
+"""3D-only region names: z faces (back = z min, front = z max), edges and corners."""
+COMPONENTS = ("x", "y", "z")
+LATTICES = {2: ("square", "triangular"), 3: ("simple_cubic", "fcc")}
+"""Lattices by dimension; the first is the default."""
 MAX_HORIZON = 20.0  # mean radii: bonds per particle grow as horizon^2 (about 300 at 20)
 MIN_EXPONENT = 0.5  # the law is meant for n of order 1-6; tiny n make it numerically fragile
 MAX_EXPONENT = 12.0  # the Lennard-Jones 6-12 law is n = 6; (R/s)^(2n) overflows far beyond
@@ -570,10 +766,11 @@ SCHEMA = Table(
             Table(
                 {
                     "arrangement": Key(
-                        String(("square", "triangular")),
-                        "square",
+                        String(LATTICES[2] + LATTICES[3]),
+                        ABSENT,
                         "",
-                        "lattice of particle centres",
+                        "lattice of particle centres (default square in 2D, simple_cubic in 3D); "
+                        "for mesh cells, the lattice they are calibrated as",
                     ),
                     "spacing": Key(POSITIVE, ABSENT, "mm", "nearest-neighbour distance"),
                     "count": Key(
@@ -598,6 +795,7 @@ SCHEMA = Table(
         "geometry": Key(
             Table(
                 {
+                    "dim": Key(Integer(2, 3), 2, "-", "spatial dimension of the model, 2 or 3"),
                     "width": Key(POSITIVE, ABSENT, "mm", "rectangle size along x"),
                     "height": Key(POSITIVE, ABSENT, "mm", "rectangle size along y"),
                     "origin": Key(Point(), ABSENT, "mm", "lower-left corner with width/height"),
@@ -605,19 +803,43 @@ SCHEMA = Table(
                         Point(), ABSENT, "mm", "lower-left corner (instead of width/height)"
                     ),
                     "upper": Key(Point(), ABSENT, "mm", "upper-right corner (with lower)"),
+                    "outline": Key(
+                        TableArray(
+                            Table({"vertices": Key(Polygon(), REQUIRED, "mm", "ring corners")}),
+                            min_items=1,
+                        ),
+                        ABSENT,
+                        "",
+                        "2D body as a polygon with holes: rings combined by the even-odd rule",
+                    ),
+                    "mesh": Key(
+                        String(nonempty=True),
+                        ABSENT,
+                        "",
+                        "mesh file (.msh, .vtu, ...; .geo needs gmsh), relative to the case file",
+                    ),
+                    "mesh_mode": Key(
+                        String(("fill", "cells")),
+                        "fill",
+                        "",
+                        "fill the meshed body with the lattice, or one particle per mesh cell",
+                    ),
                     "cracks": Key(
                         TableArray(
                             Table(
                                 {
-                                    "start": Key(Point(), REQUIRED, "mm", "first end point"),
-                                    "end": Key(Point(), REQUIRED, "mm", "second end point"),
+                                    "start": Key(Point(), ABSENT, "mm", "first end point (2D)"),
+                                    "end": Key(Point(), ABSENT, "mm", "second end point (2D)"),
+                                    "vertices": Key(
+                                        Polygon(), ABSENT, "mm", "planar polygon corners (3D)"
+                                    ),
                                 },
                                 rule=_crack_rule,
                             )
                         ),
                         [],
                         "",
-                        "pre-crack segments: no bond crosses them",
+                        "pre-cracks (2D segments, 3D planar polygons): no bond crosses them",
                     ),
                     "holes": Key(
                         TableArray(
@@ -630,22 +852,34 @@ SCHEMA = Table(
                         ),
                         [],
                         "",
-                        "circular holes: particles inside are removed",
+                        "circular (2D) or spherical (3D) holes: particles inside are removed",
                     ),
                     "notches": Key(
                         TableArray(
-                            Table({"vertices": Key(Polygon(), REQUIRED, "mm", "polygon corners")})
+                            Table(
+                                {
+                                    "vertices": Key(
+                                        Polygon(),
+                                        ABSENT,
+                                        "mm",
+                                        "polygon corners (2D) or convex polyhedron points (3D)",
+                                    ),
+                                    "lower": Key(Point(), ABSENT, "mm", "box notch: lower corner"),
+                                    "upper": Key(Point(), ABSENT, "mm", "box notch: upper corner"),
+                                },
+                                rule=_notch_rule,
+                            )
                         ),
                         [],
                         "",
-                        "polygonal cut-outs: particles inside are removed",
+                        "cut-outs (polygons, boxes, convex hulls): particles inside are removed",
                     ),
                 },
                 rule=_geometry_rule,
             ),
             REQUIRED,
             "",
-            "the body: a rectangle with cracks, holes and notches",
+            "the body (rectangle/box, outline or mesh) with cracks, holes and notches",
         ),
         "potential": Key(
             Table(
@@ -680,10 +914,10 @@ SCHEMA = Table(
                             String(nonempty=True), REQUIRED, "", "set name (reactions are by name)"
                         ),
                         "region": Key(
-                            OneOf((String(EDGES), _BOX)),
+                            OneOf((String(EDGES + FACES_3D), _BOX)),
                             REQUIRED,
                             "",
-                            "named edge/corner of the particle cloud, or a box",
+                            "named face/edge/corner of the particle cloud, or a box",
                         ),
                         "fixed": Key(
                             StringList(COMPONENTS), [], "", "components held at zero displacement"
@@ -833,7 +1067,7 @@ SCHEMA = Table(
             "output settings",
         ),
     },
-    rule=_loaded_set_rule,
+    rule=_top_rule,
 )
 
 

@@ -544,6 +544,8 @@ class RelaxationSolver:
         self.model = model
         self.options = options or RelaxOptions()
         self.total_iterations = 0
+        # the runner resets its equilibrium solver's linear solver between targets
+        self.linear_solver = _NoLinearSolver()
 
     def solve(self, state: State, load_factor: float):
         """Relax ``state`` at ``load_factor``; returns a :class:`pldem.equilibrium.NewtonReport`."""
@@ -558,3 +560,22 @@ class RelaxationSolver:
             residuals=[info.residual],
             reason=info.reason,
         )
+
+    def solve_opening(self, state: State, control, target: float):
+        """Not available: dynamic relaxation follows the load factor only."""
+        raise NotImplementedError(
+            "RelaxationSolver supports load-factor control only, not opening control"
+        )
+
+
+class _NoLinearSolver:
+    """What the runner expects of an equilibrium solver's linear solver; DR has none."""
+
+    stats: dict = {}
+
+    def reset(self) -> None:
+        """Nothing is cached."""
+
+    def describe(self) -> str:
+        """Name for logs."""
+        return "none (dynamic relaxation)"

@@ -51,6 +51,7 @@ from .linear_solvers import (
     NotPositiveDefiniteError,
     SuperLUSolver,
     make_linear_solver,
+    negative_pivots,
     rigid_body_modes,
 )
 from .model import Model
@@ -80,6 +81,10 @@ class NewtonOptions:
         resulting tangent factorises, and the clipped one otherwise.  The
         residual, hence the equilibrium found, is the same; ``"exact"`` keeps
         Newton quadratic while over-stretched bonds wait for removal.
+    inertia : bool
+        When an exact tangent is not positive definite, count its negative
+        pivots (an extra LDL^T factorisation; Sylvester's law of inertia gives
+        the number of negative eigenvalues) for the step diagnostics.
     """
 
     rtol: float = 1e-8
@@ -87,6 +92,7 @@ class NewtonOptions:
     max_iterations: int = 100
     max_line_search: int = 30
     tangent: str = "exact"
+    inertia: bool = False
 
     def __post_init__(self) -> None:
         if self.tangent not in ("clipped", "exact"):
@@ -105,6 +111,7 @@ class NewtonReport:
     reason: str = ""
     shifts: int = 0
     clipped: int = 0
+    negative_pivots: int = 0
     linear_iterations: int = 0
 
 
@@ -178,10 +185,19 @@ class EquilibriumSolver:
             return self.linear_solver(A, rhs, self.near_nullspace())
         except NotPositiveDefiniteError:
             report.clipped += 1
+            if self.options.inertia:
+                report.negative_pivots = max(report.negative_pivots, negative_pivots(A))
             clipped = replace(resp, K=np.maximum(resp.K, 0.0))
             return self.linear_solve(
                 self.pattern.assemble(pair_blocks(clipped), active), rhs, report
             )
+
+    def _energy_floor(self, intact: NDArray[np.bool_]) -> float:
+        """Sum of the well depths of intact bonds (N mm): the scale of energy round-off."""
+        from .pair_laws import well_depth
+
+        R = self.model.constants.R[intact]
+        return float(well_depth(self.model.law.K0, R, self.model.law.n).sum())
 
     def feasible(self, u: Array, intact: NDArray[np.bool_]) -> bool:
         """Whether every pair has ``s > 0`` at displacements ``u`` [n, dim]."""
@@ -193,6 +209,26 @@ class EquilibriumSolver:
     # -- Newton -----------------------------------------------------------------
     def solve(self, state: State, load_factor: float) -> NewtonReport:
         """Equilibrate ``state`` at ``load_factor``; returns a report with the new state."""
+        return self._newton(state, load_factor=load_factor)
+
+    def solve_opening(self, state: State, control: OpeningControl, opening: float) -> NewtonReport:
+        """Equilibrate with the load factor as unknown so that ``control`` reads ``opening`` (mm).
+
+        Indirect displacement control: the prescribed DOFs move with the load
+        factor, ``u_c = lambda u_bar``, and the extra equation
+        ``n . (u_b - u_a) = opening`` fixes ``lambda``.  Each iteration solves
+        the bordered system with two solves of the same tangent, so the load may
+        decrease (snap-back) while the opening grows.
+        """
+        return self._newton(state, control=control, opening=opening)
+
+    def _newton(
+        self,
+        state: State,
+        load_factor: float | None = None,
+        control: OpeningControl | None = None,
+        opening: float | None = None,
+    ) -> NewtonReport:
         model, opts = self.model, self.options
         lay = model.layout
         new = state.copy()
@@ -200,32 +236,39 @@ class EquilibriumSolver:
         active = self.active_dofs(new)
         report = NewtonReport(False, new, 0)
         clip = opts.tangent == "clipped"
+        iterations_before = self.linear_solver.stats.get("iterations", 0)
+        lam = float(state.load_factor)
+        ubar = lay.prescribed_values
+        v_bar = np.zeros(model.n_dofs)
+        v_bar[lay.prescribed] = ubar
+        if control is not None:
+            c_full = control.vector(model)
+            c_free, c_pres = c_full[lay.free], float(c_full[lay.prescribed] @ ubar)
+            w_scale = max(abs(opening), model.particles.spacing * model.law.critical_strain)
 
-        du_c = model.prescribed_displacement(load_factor) - u[lay.prescribed]
         resp = pair_response(model, new.u, new.intact, clip)
         blocks = pair_blocks(resp)
         f = internal_force(model, resp)
-        if np.any(du_c):
-            v = np.zeros(model.n_dofs)
-            v[lay.prescribed] = du_c
-            rhs = -(f + apply_blocks(model, blocks, v))[lay.free]
-        else:
-            rhs = -f[lay.free]
-        rhs[~active] = 0.0
+        du_c = np.zeros(lay.prescribed.size)
+        if control is None:
+            du_c = model.prescribed_displacement(load_factor) - u[lay.prescribed]
         u_scale_floor = model.particles.spacing * model.law.critical_strain
         f_ref = model.force_scale
         first = True
         while True:
-            if not first:
-                r_free = f[lay.free]
-                r_free[~active] = 0.0
-                rnorm = float(np.linalg.norm(r_free))
-                scale = max(float(np.linalg.norm(f[lay.prescribed])), f_ref)
+            r_free = f[lay.free]
+            r_free[~active] = 0.0
+            rnorm = float(np.linalg.norm(r_free))
+            scale = max(float(np.linalg.norm(f[lay.prescribed])), f_ref)
+            gap = 0.0 if control is None else opening - float(c_full @ u)
+            if not first or control is not None:
                 report.residuals.append(rnorm / scale)
                 if not np.isfinite(rnorm):
                     report.reason = "non-finite residual"
                     return report
-                if rnorm <= opts.rtol * scale and report.increments[-1] <= opts.utol:
+                increment = report.increments[-1] if report.increments else 0.0
+                gap_ok = control is None or abs(gap) <= opts.rtol * w_scale
+                if rnorm <= opts.rtol * scale and increment <= opts.utol and gap_ok:
                     report.converged = True
                     break
                 if report.iterations >= opts.max_iterations:
@@ -234,42 +277,67 @@ class EquilibriumSolver:
                         f"(residual {rnorm / scale:.2e})"
                     )
                     return report
+            if first and control is None and np.any(du_c):
+                v = np.zeros(model.n_dofs)
+                v[lay.prescribed] = du_c
+                rhs = -(f + apply_blocks(model, blocks, v))[lay.free]  # consistent predictor
+            else:
                 rhs = -r_free
+            rhs[~active] = 0.0
             try:
                 du_f = self.tangent_solve(resp, blocks, active, rhs, report)
+                dlam = 0.0
+                if control is not None:
+                    # bordering: du_f = a + b dlam, with b the response to a unit load factor
+                    rhs_b = -apply_blocks(model, blocks, v_bar)[lay.free]
+                    rhs_b[~active] = 0.0
+                    b = self.tangent_solve(resp, blocks, active, rhs_b, report)
+                    denom = float(c_free @ b) + c_pres
+                    if abs(denom) < 1e-300:
+                        report.reason = "the controlled opening does not respond to the load"
+                        return report
+                    dlam = (gap - float(c_free @ du_f)) / denom
+                    du_f = du_f + dlam * b
             except LinearSolveError as exc:
                 report.reason = f"linear solver failed: {exc}"
                 return report
-            if not np.all(np.isfinite(du_f)):
+            if not (np.all(np.isfinite(du_f)) and np.isfinite(dlam)):
                 report.reason = "non-finite Newton increment"
                 return report
             du_f[~active] = 0.0
-            # line search: keep every s > 0 (prescribed part applied in full), and after
-            # the predictor require an Armijo decrease of the potential energy along a
-            # descent direction: it globalises Newton through the snap of a crack.
+            if control is not None:
+                du_c = dlam * ubar
+            # line search: keep every s > 0 (the predictor's prescribed part applied in
+            # full), and along a descent direction at fixed load require an Armijo decrease
+            # of the potential energy: it globalises Newton through the snap of a crack.
             energy0 = float(resp.energy.sum())
-            slope = float(f[lay.free] @ du_f) if not first else 0.0
-            check_energy = slope < 0.0 and abs(slope) > 1e-12 * max(
-                float(np.abs(resp.energy).sum()), 1e-300
-            )
+            fixed_load = not np.any(du_c)
+            slope = float(f[lay.free] @ du_f) if fixed_load else 0.0
+            # pair energies are Phi + D with D >> Phi near rest: their round-off is ~eps * sum D
+            noise = 1e-12 * (self._energy_floor(new.intact) + float(np.abs(resp.energy).sum()))
+            check_energy = slope < 0.0 and abs(slope) > noise
             alpha = 1.0
             base = u.copy()
             for _ in range(opts.max_line_search):
                 u[:] = base
                 u[lay.free] += alpha * du_f
-                if first:
-                    u[lay.prescribed] += du_c
+                scale_c = 1.0 if control is None else alpha
+                u[lay.prescribed] += scale_c * du_c
                 if self.feasible(new.u, new.intact):
                     if not check_energy:
                         break
                     trial = pair_response(model, new.u, new.intact, clip)
-                    if float(trial.energy.sum()) <= energy0 + 1e-4 * alpha * slope:
+                    if float(trial.energy.sum()) <= energy0 + 1e-4 * alpha * slope + noise:
                         break
                 alpha *= 0.5
             else:
                 u[:] = base
                 report.reason = "line search found no admissible step (s > 0, energy decrease)"
                 return report
+            if control is not None:
+                lam += alpha * dlam
+            else:
+                du_c = np.zeros_like(du_c)  # prescribed part is applied once, by the predictor
             first = False
             report.iterations += 1
             self.total_iterations += 1
@@ -278,7 +346,40 @@ class EquilibriumSolver:
             resp = pair_response(model, new.u, new.intact, clip)
             blocks = pair_blocks(resp)
             f = internal_force(model, resp)
-        new.load_factor = float(load_factor)
-        new.extra["response"] = resp
+        new.load_factor = float(load_factor) if control is None else lam
+        new.extra["response"] = resp if not clip else pair_response(model, new.u, new.intact)
         new.extra["internal_force"] = f
+        report.linear_iterations = int(
+            self.linear_solver.stats.get("iterations", 0) - iterations_before
+        )
         return report
+
+
+@dataclass(frozen=True)
+class OpeningControl:
+    """An opening ``n . (u_b - u_a)`` between two particles, used as control variable.
+
+    Parameters
+    ----------
+    a, b : int
+        Particle indices (e.g. the two faces of a crack mouth).
+    direction : tuple of float
+        Unit-normalised measuring direction ``n`` (e.g. ``(0, 1)``).
+    """
+
+    a: int
+    b: int
+    direction: tuple[float, ...]
+
+    def vector(self, model: Model) -> Array:
+        """Coefficients ``c`` [n * dim] such that the opening is ``c . u``."""
+        n = np.asarray(self.direction, dtype=float)
+        n = n / np.linalg.norm(n)
+        c = np.zeros((model.particles.count, model.dim))
+        c[self.b] += n
+        c[self.a] -= n
+        return c.ravel()
+
+    def opening(self, model: Model, u: Array) -> float:
+        """Current opening (mm) for displacements ``u`` [n, dim]."""
+        return float(self.vector(model) @ u.reshape(-1))

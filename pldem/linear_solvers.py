@@ -96,6 +96,13 @@ class LinearSolver:
         """One-line description for logs."""
         return self.name
 
+    def reset(self) -> None:
+        """Forget what is reused between calls (factors, hierarchies), keeping the analysis.
+
+        Called by the load loop at every target so that a resumed run computes
+        bit for bit what the uninterrupted run computed.
+        """
+
 
 def preconditioned_cg(
     A: sp.spmatrix, b: Array, precondition: Callable[[Array], Array], rtol: float, maxiter: int
@@ -144,6 +151,10 @@ class CholmodSolver(LinearSolver):
         need more iterations than a factorisation costs in solves.
     reuse_rtol : float
         Relative residual at which a reused-factor CG solve is accepted.
+    reuse_max_iterations : int
+        CG iterations allowed on the old factor before refactorising (a
+        supernodal factorisation of a 2D lattice costs about 25 solves, so 12
+        keeps a failed attempt cheaper than the factorisation it tries to save).
     """
 
     name = "cholmod"
@@ -154,13 +165,14 @@ class CholmodSolver(LinearSolver):
         mode: str = "supernodal",
         reuse: bool = True,
         reuse_rtol: float = 1e-11,
+        reuse_max_iterations: int = 12,
     ) -> None:
         super().__init__()
         self.reuse = bool(reuse)
         self.reuse_rtol = float(reuse_rtol)
+        self.reuse_max_iterations = int(reuse_max_iterations)
         self._last_factor_time = 0.0
         self._last_solve_time = 0.0
-        self._cg_iteration_time = 0.0
         self._failures = 0
         self._skip = 0
         self.stats["reused"] = 0
@@ -215,8 +227,8 @@ class CholmodSolver(LinearSolver):
     def _try_reuse(self, A: sp.csc_matrix, b: Array) -> Array | None:
         """CG preconditioned by the last factor; None when it does not pay.
 
-        The iteration budget is what a refactorisation costs in measured CG
-        iterations; after a failed attempt the next ones are skipped (1, 2, 4,
+        The budget ``reuse_max_iterations`` is fixed (not timed) so that runs are
+        deterministic; after a failed attempt the next ones are skipped (1, 2, 4,
         ... up to 8 calls) so that far-from-converged Newton steps, whose
         tangents change too much, do not pay for hopeless attempts.
         """
@@ -225,16 +237,11 @@ class CholmodSolver(LinearSolver):
         if self._skip > 0:
             self._skip -= 1
             return None
-        per_iteration = self._cg_iteration_time or 1.5 * max(self._last_solve_time, 1e-9)
-        budget = int(0.5 * self._last_factor_time / per_iteration)
-        if budget < 2:
-            return None
-        budget = min(budget, 60)
         t0 = time.perf_counter()
-        x, its, ok = preconditioned_cg(A, b, self.factor.solve_A, self.reuse_rtol, budget)
-        elapsed = time.perf_counter() - t0
-        self._cg_iteration_time = elapsed / max(its, 1)
-        self.stats["solve_time"] += elapsed
+        x, its, ok = preconditioned_cg(
+            A, b, self.factor.solve_A, self.reuse_rtol, self.reuse_max_iterations
+        )
+        self.stats["solve_time"] += time.perf_counter() - t0
         self.stats["iterations"] += its
         if ok:
             self._failures = 0
@@ -244,6 +251,11 @@ class CholmodSolver(LinearSolver):
         self._failures += 1
         self._skip = min(2 ** (self._failures - 1), 8)
         return None
+
+    def reset(self) -> None:
+        self.factor = None
+        self._failures = 0
+        self._skip = 0
 
     def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
         A = sp.csc_matrix(A)
@@ -425,6 +437,27 @@ def make_linear_solver(
         return SOLVERS[name](**options)
     except TypeError as exc:
         raise ValueError(f"linear solver {name!r}: bad option ({exc})") from exc
+
+
+def negative_pivots(A: sp.spmatrix) -> int:
+    """Number of negative eigenvalues of symmetric ``A`` from the pivots of ``A = L D L^T``.
+
+    Uses CHOLMOD's simplicial LDL^T (no pivoting, fill-reducing order), which
+    factorises indefinite matrices; by Sylvester's law of inertia the count of
+    negative entries of ``D`` is the number of negative eigenvalues.  Returns
+    -1 where CHOLMOD is unavailable or the factorisation breaks down.
+    """
+    if not cholmod_available():
+        return -1
+    from sksparse import cholmod
+
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            factor = cholmod.cholesky(sp.csc_matrix(A), mode="simplicial")
+            return int(np.count_nonzero(factor.D() < 0))
+    except cholmod.CholmodError:
+        return -1
 
 
 def rigid_body_modes(positions: Array, free: NDArray[np.int64]) -> Array:

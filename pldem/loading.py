@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_response
-from .equilibrium import EquilibriumSolver, NewtonOptions
+from .equilibrium import EquilibriumSolver, NewtonOptions, NewtonReport, OpeningControl
 from .fracture import bonds_to_break, find_fragments
 from .linear_solvers import LinearSolver
 from .model import Model
@@ -59,11 +59,39 @@ class FractureOptions:
     max_rounds: int = 2000
 
 
+STEPPING_MODES = ("fixed", "event")
+
+
 @dataclass(frozen=True)
 class SteppingOptions:
-    """Load-stepping settings: ``max_cutbacks`` halvings of a failed increment."""
+    """Load-stepping settings.
+
+    Parameters
+    ----------
+    max_cutbacks : int
+        Halvings of a failed increment before the run stops.
+    mode : {"fixed", "event"}
+        ``"fixed"``: the targets are the load steps.  ``"event"``: an increment
+        that would carry a bond past ``s_d`` is shortened so that, at
+        convergence, the most stretched bond is within ``event_tolerance`` of
+        ``s_d``; bonds then break one event at a time and results no longer
+        depend on the number of nominal steps.
+    event_tolerance : float
+        Accepted overshoot of ``s / s_d`` above 1 in event mode.
+    max_event_iterations : int
+        Load-factor corrections allowed to locate one event.
+    """
 
     max_cutbacks: int = 8
+    mode: str = "fixed"
+    event_tolerance: float = 1e-3
+    max_event_iterations: int = 40
+
+    def __post_init__(self) -> None:
+        if self.mode not in STEPPING_MODES:
+            raise ValueError(f"stepping mode must be one of {STEPPING_MODES}, got {self.mode!r}")
+        if not 0 < self.event_tolerance < 1:
+            raise ValueError(f"event_tolerance must be in (0, 1), got {self.event_tolerance!r}")
 
 
 @dataclass(frozen=True)
@@ -72,7 +100,9 @@ class StepRecord:
 
     ``displacement`` (mm) and ``reaction`` (N) are for the loaded constraint
     set along its loading component; ``reactions`` holds every set's reaction
-    vector.  Energies in N mm.
+    vector.  ``reaction_before_fracture`` is the reaction of the converged
+    state of this step *before* its bond removals (the load that broke them;
+    the peak load is the maximum of this column).  Energies in N mm.
     """
 
     step: int
@@ -89,6 +119,11 @@ class StepRecord:
     released: float
     cutbacks: int
     free_fragments: int
+    reaction_before_fracture: float = float("nan")
+    linear_iterations: int = 0
+    not_positive_definite: int = 0
+    negative_pivots: int = 0
+    opening: float = float("nan")
     reactions: dict[str, list[float]] = field(default_factory=dict)
 
     def row(self) -> dict[str, float | int]:
@@ -111,6 +146,16 @@ class Removal:
     j: int
     load_factor: float
     stretch_ratio: float
+
+
+def _merge(diag: dict, rep: NewtonReport) -> None:
+    """Accumulate a Newton report's counters into a step's diagnostics."""
+    diag["newton_iterations"] = diag.get("newton_iterations", 0) + rep.iterations
+    diag["linear_iterations"] = diag.get("linear_iterations", 0) + rep.linear_iterations
+    diag["not_positive_definite"] = diag.get("not_positive_definite", 0) + rep.clipped + (
+        rep.shifts > 0
+    )
+    diag["negative_pivots"] = max(diag.get("negative_pivots", 0), rep.negative_pivots)
 
 
 def loaded_set(model: Model, name: str | None = None) -> tuple[str, int, float]:
@@ -145,6 +190,9 @@ class LoadHistoryRunner:
         Start state (a checkpoint); default the undeformed state.
     removals : list of Removal, optional
         Removals before ``state`` (when resuming).
+    control : OpeningControl, optional
+        Indirect displacement control: the targets are then openings (mm) of
+        this control and the load factor is solved for (it may decrease: snap-back).
     loaded : str, optional
         Name of the constraint set whose displacement and reaction are reported as the load
         (default: the one with the largest prescribed value).
@@ -162,6 +210,7 @@ class LoadHistoryRunner:
         removals: list[Removal] | None = None,
         equilibrium: EquilibriumSolver | None = None,
         loaded: str | None = None,
+        control: OpeningControl | None = None,
     ) -> None:
         self.model = model
         self.targets = np.asarray(load_factors, dtype=float)
@@ -171,6 +220,8 @@ class LoadHistoryRunner:
         self.state = state.copy() if state is not None else initial_state(model)
         self.removals: list[Removal] = list(removals or [])
         self.stopped_reason = ""
+        self.failure = ""
+        self.control = control
         self.loaded = loaded_set(model, loaded)
         self._set_dofs = {
             s.name: (s.indices[:, None] * model.dim + np.arange(model.dim)[None, :])
@@ -191,8 +242,17 @@ class LoadHistoryRunner:
         _, f = self._forces(state)
         return {name: f[dofs].sum(axis=0).tolist() for name, dofs in self._set_dofs.items()}
 
-    def record(self, state: State, iterations: int, rounds: int, broken_now: int, cutbacks: int):
+    def record(
+        self,
+        state: State,
+        iterations: int,
+        rounds: int,
+        broken_now: int,
+        cutbacks: int,
+        diagnostics: dict | None = None,
+    ) -> StepRecord:
         """Build the :class:`StepRecord` of a converged state."""
+        diag = diagnostics or {}
         energy, _ = self._forces(state)
         reactions = self.reactions(state)
         name, comp, value = self.loaded
@@ -213,6 +273,11 @@ class LoadHistoryRunner:
             released=float(state.extra.get("released", 0.0)),
             cutbacks=cutbacks,
             free_fragments=n_free,
+            reaction_before_fracture=float(diag.get("reaction_before_fracture", reaction)),
+            linear_iterations=int(diag.get("linear_iterations", 0)),
+            not_positive_definite=int(diag.get("not_positive_definite", 0)),
+            negative_pivots=int(diag.get("negative_pivots", 0)),
+            opening=float("nan") if self.control is None else self.progress(state),
             reactions=reactions,
         )
 
@@ -224,7 +289,25 @@ class LoadHistoryRunner:
         return 0.5 * float(np.dot(f_old[lay.prescribed] + f_new[lay.prescribed], du))
 
     # -- the loop ---------------------------------------------------------------
-    def _break_bonds(self, state: State) -> tuple[State, bool, int, int, int]:
+    def _solve(self, state: State, target: float) -> NewtonReport:
+        """Equilibrate at ``target``: a load factor, or an opening under opening control."""
+        if self.control is None:
+            return self.equilibrium.solve(state, target)
+        return self.equilibrium.solve_opening(state, self.control, target)
+
+    def progress(self, state: State) -> float:
+        """The controlled quantity of ``state``: load factor, or opening (mm)."""
+        if self.control is None:
+            return state.load_factor
+        return self.control.opening(self.model, state.u)
+
+    def max_stretch_ratio(self, state: State) -> float:
+        """Largest ``s / s_d`` over intact bonds (0 when none is left)."""
+        resp = state.extra["response"]
+        ratio = np.where(state.intact, resp.s / self.model.constants.s_d, 0.0)
+        return float(ratio.max()) if ratio.size else 0.0
+
+    def _break_bonds(self, state: State, diag: dict) -> tuple[State, bool, int, int, int]:
         """Remove bonds and re-equilibrate until none is past s_d.
 
         Returns the last converged state, whether it is final (no bond past
@@ -232,6 +315,7 @@ class LoadHistoryRunner:
         """
         rounds = broken = iterations = 0
         s_d = self.model.constants.s_d
+        hold = self.progress(state)  # re-equilibrate at the same load (or opening)
         while True:
             resp = state.extra["response"]
             idx = bonds_to_break(
@@ -240,7 +324,7 @@ class LoadHistoryRunner:
             if idx.size == 0:
                 return state, True, rounds, broken, iterations
             if rounds >= self.fracture.max_rounds:
-                self.stopped_reason = (
+                self.failure = (
                     f"more than {self.fracture.max_rounds} bond-removal rounds at load factor "
                     f"{state.load_factor:.6g}"
                 )
@@ -251,18 +335,21 @@ class LoadHistoryRunner:
             trial.intact[idx] = False
             trial.dissipated += removed_energy
             trial.fragment, trial.active = find_fragments(self.model, trial.intact)
-            rep = self.equilibrium.solve(trial, state.load_factor)
+            rep = self._solve(trial, hold)
+            _merge(diag, rep)
             iterations += rep.iterations
             if not rep.converged:
-                self.stopped_reason = (
+                self.failure = (
                     f"re-equilibration after removing {idx.size} bond(s) at load factor "
                     f"{state.load_factor:.6g} failed: {rep.reason}"
                 )
                 return state, False, rounds, broken, iterations
             new = rep.state
+            work = self._work_increment(state, new)  # non-zero only under opening control
+            new.external_work = state.external_work + work
             e_after = float(new.extra["response"].energy.sum())
             new.extra["released"] = float(state.extra.get("released", 0.0)) + (
-                e_before - removed_energy - e_after
+                e_before - removed_energy + work - e_after
             )
             ratio = resp.s[idx] / s_d[idx]
             self.removals.extend(
@@ -280,45 +367,107 @@ class LoadHistoryRunner:
             rounds += 1
             state = new
 
+    def _locate_event(self, start: State, rep: NewtonReport, diag: dict) -> NewtonReport:
+        """Shorten a converged increment so the most stretched bond ends just past ``s_d``.
+
+        Regula falsi (Illinois) on ``q(t) = max s/s_d`` between the start state
+        (``q < 1``) and the converged trial (``q > 1 + tol``); every trial is a
+        Newton solve from the last state known to be below the event.
+        """
+        tol = self.stepping.event_tolerance
+        hi_t, hi_q = self.progress(rep.state), self.max_stretch_ratio(rep.state)
+        if hi_q <= 1.0 + tol:
+            return rep
+        lo, lo_t, lo_q = start, self.progress(start), self.max_stretch_ratio(start)
+        goal = 1.0 + 0.5 * tol
+        best = rep
+        side = 0
+        for _ in range(self.stepping.max_event_iterations):
+            t = lo_t + (goal - lo_q) * (hi_t - lo_t) / (hi_q - lo_q)
+            t = min(max(t, lo_t + 1e-3 * (hi_t - lo_t)), hi_t - 1e-3 * (hi_t - lo_t))
+            trial = self._solve(lo, t)
+            _merge(diag, trial)
+            if not trial.converged:
+                hi_t, hi_q = t, max(hi_q, 1.0 + 2 * tol)  # treat as past the event
+                continue
+            q = self.max_stretch_ratio(trial.state)
+            if 1.0 < q <= 1.0 + tol:
+                return trial
+            if q <= 1.0:
+                lo, lo_t, lo_q = trial.state, t, q
+                if side == -1:
+                    hi_q = 1.0 + (hi_q - 1.0) / 2  # Illinois: keep the far end moving
+                side = -1
+            else:
+                hi_t, hi_q, best = t, q, trial
+                if side == 1:
+                    lo_q = 1.0 - (1.0 - lo_q) / 2
+                side = 1
+        log.info("event not located within %d corrections; accepting q = %.6g",
+                 self.stepping.max_event_iterations, self.max_stretch_ratio(best.state))
+        return best
+
     def steps(
         self, callback: Callable[[str, dict], None] | None = None
     ) -> Iterator[tuple[StepRecord, State]]:
-        """Advance through the targets, yielding ``(record, state)`` per converged state."""
+        """Advance through the targets, yielding ``(record, state)`` per converged state.
+
+        A failed increment, or a failed re-equilibration after bond removal, is
+        retried from the last converged state with half the increment, at most
+        ``stepping.max_cutbacks`` times per target; then the run stops with
+        ``stopped_reason`` set and keeps the last converged state.
+        """
         self._forces(self.state)
+        event = self.fracture.enabled and self.stepping.mode == "event"
         for target in self.targets:
-            if target <= self.state.load_factor + 1e-15:
+            if target <= self.progress(self.state) + 1e-15:
                 continue
-            increment = target - self.state.load_factor
+            # forget reused factors at every target: a resumed run starts here too
+            self.equilibrium.linear_solver.reset()
+            increment = target - self.progress(self.state)
             cutbacks = 0
-            while self.state.load_factor < target - 1e-15:
-                lam = min(target, self.state.load_factor + increment)
-                rep = self.equilibrium.solve(self.state, lam)
-                if not rep.converged:
+            while self.progress(self.state) < target - 1e-15:
+                goal = min(target, self.progress(self.state) + increment)
+                diag: dict = {}
+                rep = self._solve(self.state, goal)
+                _merge(diag, rep)
+                failure = "" if rep.converged else rep.reason
+                if rep.converged and event:
+                    rep = self._locate_event(self.state, rep, diag)
+                new, rounds, broken = rep.state, 0, 0
+                iterations = diag.get("newton_iterations", 0)
+                if not failure:
+                    new.step = self.state.step + 1
+                    new.external_work = self.state.external_work + self._work_increment(
+                        self.state, new
+                    )
+                    new.extra["released"] = float(self.state.extra.get("released", 0.0))
+                    name, comp, _ = self.loaded
+                    if name:
+                        diag["reaction_before_fracture"] = self.reactions(new)[name][comp]
+                    if self.fracture.enabled:
+                        self.failure = ""
+                        done, final, rounds, broken, _ = self._break_bonds(new, diag)
+                        iterations = diag.get("newton_iterations", 0)
+                        if final:
+                            new = done
+                        else:
+                            failure = self.failure
+                            # forget the removals of the abandoned attempt
+                            self.removals = [r for r in self.removals if r.step != new.step]
+                if failure:
                     cutbacks += 1
                     if cutbacks > self.stepping.max_cutbacks:
                         self.stopped_reason = (
-                            f"load factor {lam:.6g}: {rep.reason} after {cutbacks - 1} cutbacks"
+                            f"at {goal:.6g}: {failure} (after {cutbacks - 1} cutbacks)"
                         )
                         return
                     increment *= 0.5
                     if callback:
-                        callback("cutback", {"load_factor": lam, "reason": rep.reason})
+                        callback("cutback", {"load_factor": goal, "reason": failure})
                     continue
-                new = rep.state
-                new.step = self.state.step + 1
-                new.external_work = self.state.external_work + self._work_increment(self.state, new)
-                new.extra["released"] = float(self.state.extra.get("released", 0.0))
-                iterations, rounds, broken = rep.iterations, 0, 0
-                if self.fracture.enabled:
-                    new, final, rounds, broken, it2 = self._break_bonds(new)
-                    iterations += it2
-                    if not final:
-                        # keep (and report) the last converged state, then stop
-                        self.state = new
-                        yield self.record(new, iterations, rounds, broken, cutbacks), new
-                        return
                 self.state = new
-                yield self.record(new, iterations, rounds, broken, cutbacks), new
+                yield self.record(new, iterations, rounds, broken, cutbacks, diag), new
 
     def run(self, keep_states: bool = False) -> list[StepRecord]:
         """Run to the end (or until Newton gives up); return the history.

@@ -63,7 +63,7 @@ from .dynamics import (
 from .equilibrium import EquilibriumSolver, NewtonOptions
 from .geometry import inside_circle
 from .linear_solvers import make_linear_solver
-from .loading import FractureOptions, LoadHistoryRunner
+from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
 from .model import Model, build_model
 from .pair_laws import LennardJonesLaw
 from .particles import Particles, lattice_box
@@ -305,6 +305,7 @@ def uniaxial_case(
         "nu_measured": float(nu_meas),
         "nu_error": float(nu_meas / cal.poisson_ratio - 1.0),
         "sxx_over_syy": float(sigma[0, 0] / sigma[1, 1]),
+        "residual_ratio": st.extra["residual_ratio"],
     }
 
 
@@ -533,7 +534,15 @@ def peak_load(model: Model, displacement_step: float, max_displacement: float) -
     n = int(round(max_displacement / displacement_step))
     top_value = max(abs(v) for s in model.constraints for v in s.values)
     lams = np.arange(1, n + 1) * displacement_step / top_value
-    runner = LoadHistoryRunner(model, lams, "cholmod", None, FractureOptions(max_rounds=40))
+    # no cutbacks: a step whose removal cascade outlasts 40 rounds ends the run
+    runner = LoadHistoryRunner(
+        model,
+        lams,
+        "cholmod",
+        None,
+        FractureOptions(max_rounds=40),
+        SteppingOptions(max_cutbacks=0),
+    )
     peak = 0.0
     for rec, _ in runner.steps():
         peak = max(peak, rec.reaction)
@@ -832,7 +841,9 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "f_t = 5 MPa, n = 2, horizon 5 mean radii (2.5 spacings). Linear cases use strains "
         "of 1e-8: the Lennard-Jones well is only ~L eps_c wide, and at 1e-6 the secant "
         "modulus is already 0.15 % below the tangent one (-0.155 % in tension, +0.163 % in "
-        "compression, measured on the uniaxial plate). "
+        "compression, measured on the uniaxial plate). They are solved by one linear solve "
+        "with the core's reference tangent (the small-strain limit; the nonlinear residual "
+        "left is ~1e-5 of the reactions). "
         "Every number below is computed by `pldem/verification.py`; "
         "`tests/test_verification.py` asserts the same quantities on the quick settings.",
         "",
@@ -1086,8 +1097,16 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         ),
         "",
         "With f_t fixed the lattice's G_c, hence its toughness, falls with the spacing "
-        "(G_c ~ spacing, K_Ic ~ spacing^1/2), so the peak load of a cracked plate cannot "
-        "converge; with G_c fixed it can.",
+        "(G_c ~ spacing, K_Ic ~ spacing^1/2): the peak load of the cracked plate falls with "
+        "it and has no finite limit. With G_c fixed the peak rises instead, by a decreasing "
+        "amount per refinement, but it has not converged over these spacings either: the pair "
+        "law has two constants (K0, eps_c) for E and one of f_t, G_c, so "
+        "l_ch = E G_c / f_t^2 is a fixed number of spacings (5.4 for the square lattice, "
+        "horizon 5, n = 2). Refining at fixed G_c shrinks the process zone with the spacing "
+        "and moves the plate towards its LEFM limit (a size effect), which it reaches only "
+        "as the spacing goes to zero. A lattice represents a material with both f_t and "
+        "G_c only at the spacing l_ch / 5.4 (`pldem calibrate --ft ... --Gc ...` prints "
+        "it); the paper's f_t = 5 MPa at spacing 1 mm implies G_c = 6.75 J/m^2.",
     ]
     if image:
         out += ["", f"![peak load vs spacing]({image})"]

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from _builders import tension_plate
+
 from pldem import FractureOptions, LoadHistoryRunner
 from pldem.fracture import bonds_to_break
 
@@ -22,7 +22,9 @@ def test_bonds_to_break_strategies():
 @pytest.mark.parametrize("strategy", ["critical", "all"])
 def test_cracked_plate_fails_completely(strategy):
     crack = [np.array([[-1.0, 9.6], [4.0, 10.4]])]
-    model, cal, _ = tension_plate("square", 10.0, 20.0, 1.0, strain=1.0, cracks=crack, rollers=False)
+    model, cal, _ = tension_plate(
+        "square", 10.0, 20.0, 1.0, strain=1.0, cracks=crack, rollers=False
+    )
     final = 4.0 * cal.critical_strain  # well past the peak
     runner = LoadHistoryRunner(
         model, np.linspace(0, final, 41)[1:], "cholmod", fracture=FractureOptions(strategy=strategy)

@@ -1,14 +1,16 @@
 """Free fragments leave the linear system: a plate cut in three, middle piece free."""
 
 import numpy as np
-
 from _builders import tension_plate
+
 from pldem import LoadHistoryRunner, initial_state
 
 
 def test_free_middle_piece_solves_without_singular_matrix():
     cuts = [np.array([[-1.0, 3.5], [11.0, 3.5]]), np.array([[-1.0, 6.5], [11.0, 6.5]])]
-    model, _, delta = tension_plate("square", 10.0, 10.0, 1.0, strain=1e-3, cracks=cuts, rollers=False)
+    model, _, delta = tension_plate(
+        "square", 10.0, 10.0, 1.0, strain=1e-3, cracks=cuts, rollers=False
+    )
     state = initial_state(model)
     y = model.particles.positions[:, 1]
     middle = (y > 3.5) & (y < 6.5)

@@ -9,7 +9,12 @@ from pldem.geometry import inside_circle, inside_polygon, segments_cross
 
 @pytest.mark.parametrize(
     "arrangement, upper, neighbours",
-    [("square", (10.0, 10.0), 20), ("triangular", (10.0, 10.0), 18), ("simple_cubic", (6.0, 6.0, 6.0), 80), ("fcc", (6.0, 6.0, 6.0), 86)],
+    [
+        ("square", (10.0, 10.0), 20),
+        ("triangular", (10.0, 10.0), 18),
+        ("simple_cubic", (6.0, 6.0, 6.0), 80),
+        ("fcc", (6.0, 6.0, 6.0), 86),
+    ],
 )
 def test_lattices_and_bulk_coordination(arrangement, upper, neighbours):
     p = lattice_box(arrangement, tuple(0.0 for _ in upper), upper, 1.0)
@@ -46,7 +51,9 @@ def test_crack_cuts_exactly_the_crossing_bonds():
 def test_segment_crossing_and_shapes():
     p = np.array([[0.0, 0.0], [0.0, 0.0], [2.0, 2.0]])
     q = np.array([[1.0, 1.0], [1.0, -1.0], [3.0, 3.0]])
-    np.testing.assert_array_equal(segments_cross(p, q, [0.0, 1.0], [1.0, 0.0]), [True, False, False])
+    np.testing.assert_array_equal(
+        segments_cross(p, q, [0.0, 1.0], [1.0, 0.0]), [True, False, False]
+    )
     pts = np.array([[0.0, 0.0], [2.0, 0.0], [0.5, 0.5]])
     np.testing.assert_array_equal(inside_circle(pts, [0, 0], 1.0), [True, False, True])
     tri = [[0.0, -1.0], [1.0, -1.0], [0.0, 1.0]]

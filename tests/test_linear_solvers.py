@@ -4,8 +4,8 @@ import warnings
 
 import numpy as np
 import pytest
-
 from _builders import tension_plate
+
 from pldem import LoadHistoryRunner, linear_solvers
 from pldem.linear_solvers import make_linear_solver
 
@@ -15,7 +15,13 @@ def test_all_solvers_agree_on_a_cracked_plate():
     model, cal, _ = tension_plate("triangular", 10.0, 20.0, 0.5, strain=1.0, cracks=crack)
     lam = 0.3 * cal.critical_strain
     results = {}
-    for spec in ("cholmod", ("cholmod", {"ordering": "amd"}), "splu", ("amg", {"tol": 1e-12}), "auto"):
+    for spec in (
+        "cholmod",
+        ("cholmod", {"ordering": "amd"}),
+        "splu",
+        ("amg", {"tol": 1e-12}),
+        "auto",
+    ):
         runner = LoadHistoryRunner(model, [0.5 * lam, lam], spec)
         runner.run()
         assert not runner.stopped_reason

@@ -1,8 +1,8 @@
 """Newton: quadratic convergence, consistent predictor, line search, bad tangents."""
 
 import numpy as np
-
 from _builders import tension_plate
+
 from pldem import EquilibriumSolver, NewtonOptions, initial_state
 
 
@@ -46,7 +46,10 @@ def test_singular_tangent_is_handled_by_the_documented_fallback():
     x = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
     particles = Particles(x, 0.5, 1.0, "custom", 1.0)
     law = LennardJonesLaw(K0=100.0, critical_strain=1e-3)
-    sets = [DirichletSet("left", [0], (0, 1), (0.0, 0.0)), DirichletSet("right", [2], (0, 1), (1e-3, 0.0))]
+    sets = [
+        DirichletSet("left", [0], (0, 1), (0.0, 0.0)),
+        DirichletSet("right", [2], (0, 1), (1e-3, 0.0)),
+    ]
     model = build_model(particles, find_pairs(particles, 2.5), law, sets)
     for name in ("cholmod", "splu", "amg"):
         rep = EquilibriumSolver(model, name).solve(initial_state(model), 1.0)

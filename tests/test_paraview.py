@@ -7,6 +7,7 @@ This must not silently skip in CI (which installs paraview and xvfb): without
 from __future__ import annotations
 
 import os
+import random
 import shutil
 import subprocess
 from pathlib import Path
@@ -31,7 +32,10 @@ def paraview_command() -> list[str]:
         if os.environ.get("PLDEM_ALLOW_NO_PARAVIEW") == "1":
             pytest.skip(message)
         pytest.fail(message)
-    return ["xvfb-run", "-a", "pvpython", str(CHECK)]
+    # a random first display number: `xvfb-run -a` alone races with concurrent xvfb-runs
+    # (every one of them tries :99 first)
+    server = str(random.randint(100, 30000))
+    return ["xvfb-run", "-a", "-n", server, "pvpython", str(CHECK)]
 
 
 @pytest.fixture(scope="module")
@@ -45,8 +49,12 @@ def output(tmp_path_factory) -> Path:
 
 
 def run_check(output: Path, png: Path, *extra: str) -> subprocess.CompletedProcess:
-    cmd = paraview_command() + [str(output), str(png), "--size", "500", "600", *extra]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    for _ in range(3):  # retry only when the X server itself failed, never on a check
+        cmd = paraview_command() + [str(output), str(png), "--size", "500", "600", *extra]
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+        if "bad X server connection" not in res.stdout + res.stderr:
+            break
+    return res
 
 
 def test_paraview_reads_and_renders(output, tmp_path):

@@ -8,8 +8,8 @@ error is a boundary layer of a few spacings and must shrink with refinement.
 
 import numpy as np
 import pytest
-
 from _builders import E, tension_plate
+
 from pldem import LoadHistoryRunner
 
 
@@ -31,7 +31,7 @@ def _measure(arrangement, spacing):
 
 
 @pytest.mark.parametrize("arrangement", ["square", "triangular"])
-def test_reaction_converges_to_E_W_delta_over_H(arrangement):
+def test_reaction_converges_to_e_w_delta_over_h(arrangement):
     errors = []
     for spacing in (1.0, 0.5, 0.25):
         ratio, nu, nu_lattice = _measure(arrangement, spacing)

@@ -36,7 +36,9 @@ def test_chain_peaks_at_fmax_and_breaks_past_sd(n_particles):
     model, law = _chain(n_particles)
     R = law.well_distance(1.0)
     fmax = float(lj_peak_force(R, law.K0, law.n))
-    runner = LoadHistoryRunner(model, np.linspace(0, 1, 401)[1:], "splu", fracture=FractureOptions())
+    runner = LoadHistoryRunner(
+        model, np.linspace(0, 1, 401)[1:], "splu", fracture=FractureOptions()
+    )
     hist = runner.run()
     assert not runner.stopped_reason
     F = np.array([h.reaction for h in hist])

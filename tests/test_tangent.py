@@ -22,7 +22,12 @@ def _random_state(arrangement, upper, spacing, seed):
 
 @pytest.mark.parametrize(
     "arrangement, upper",
-    [("square", (4.0, 3.0)), ("triangular", (4.0, 3.0)), ("simple_cubic", (2.0, 2.0, 2.0)), ("fcc", (2.0, 2.0, 2.0))],
+    [
+        ("square", (4.0, 3.0)),
+        ("triangular", (4.0, 3.0)),
+        ("simple_cubic", (2.0, 2.0, 2.0)),
+        ("fcc", (2.0, 2.0, 2.0)),
+    ],
 )
 def test_tangent_matches_finite_differences(arrangement, upper):
     model, u, intact = _random_state(arrangement, upper, 1.0, seed=3)

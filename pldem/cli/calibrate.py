@@ -87,19 +87,34 @@ def _check(args: argparse.Namespace) -> int:
         )
     for name in ("E", "ft", "Gc", "spacing", "horizon", "n", "thickness"):
         _positive(f"--{name}", getattr(args, name))
-    if (args.ft is None) == (args.Gc is None):
-        if args.ft is None:
-            raise UsageError("give the breaking point: --ft (MPa) or --Gc (N/mm)")
-        raise UsageError(
-            f"--ft {args.ft!r} and --Gc {args.Gc!r} both given; the lattice fixes one from the "
-            "other, pass only one"
-        )
+    if args.ft is None and args.Gc is None:
+        raise UsageError("give the breaking point: --ft (MPa) or --Gc (N/mm)")
     if args.nu is not None and not (math.isfinite(args.nu) and -1.0 < args.nu < 0.5):
         raise UsageError(f"--nu must be in (-1, 0.5), got {args.nu!r}")
     dim = 3 if args.lattice in ("simple_cubic", "fcc") else 2
     if args.axis not in AXES or AXES[args.axis] >= dim:
         raise UsageError(f"--axis {args.axis!r} is not an axis of a {dim}D lattice")
+    if args.ft is not None and args.Gc is not None:
+        raise UsageError(_both_given(args, AXES[args.axis]))
     return AXES[args.axis]
+
+
+def _both_given(args: argparse.Namespace, axis: int) -> str:
+    """Error line for --ft with --Gc: the lattice fixes l_ch / spacing, so name the spacing."""
+    try:
+        unit = calibrate(
+            args.E, args.ft, args.lattice, 1.0, args.horizon, args.n, args.thickness, axis
+        )
+    except ValueError:
+        return f"--ft {args.ft!r} and --Gc {args.Gc!r} both given; pass only one"
+    per_spacing = fracture_properties(unit, args.thickness, axis).characteristic_length
+    l_ch = args.E * args.Gc / args.ft**2
+    return (
+        f"--ft {args.ft!r} and --Gc {args.Gc!r} both given; pass only one: the "
+        f"{args.lattice} lattice (horizon {args.horizon:g}, n {args.n:g}) has "
+        f"l_ch = {per_spacing:.4g} spacings, so it matches both only at --spacing "
+        f"{l_ch / per_spacing:.4g}"
+    )
 
 
 def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[str], dict]:

@@ -1,0 +1,376 @@
+"""One benchmark size, run in its own process (so its peak RSS is its own).
+
+    python benchmarks/_worker.py --kind plate --size 4e4 --out result.json
+        [--solvers cholmod,amg,splu] [--peers lammps,dr] [--skip-peer NAME ...]
+
+Writes a JSON dict of measurements; ``bench.py`` prints and collects them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import tempfile
+import time
+import traceback
+import warnings
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import _lammps  # noqa: E402
+from _plates import box3d, cracked_plate, plate_spacing_for  # noqa: E402
+
+from pldem.assembly import TangentPattern, internal_force, pair_blocks, pair_response  # noqa: E402
+from pldem.equilibrium import EquilibriumSolver, NewtonOptions  # noqa: E402
+from pldem.fracture import find_fragments  # noqa: E402
+from pldem.state import initial_state  # noqa: E402
+
+STEP = 0.01  # load-factor increment of the paper case (100 steps to 0.1 mm)
+N_REMOVE = 20
+
+
+def rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def stretch_q(model, state) -> float:
+    """Max over intact bonds of ``(s - R)/(s_d - R)``: 0 unloaded, 1 at the peak force."""
+    resp = state.extra["response"]
+    c = model.constants
+    q = (resp.s - c.R) / (c.s_d - c.R)
+    return float(np.max(np.where(state.intact, q, -np.inf)))
+
+
+def residual_scale(model, state) -> tuple[float, float]:
+    """(|r_free| , max(|f_c|, F_ref)) of a state (active free DOFs)."""
+    lay = model.layout
+    resp = pair_response(model, state.u, state.intact)
+    f = internal_force(model, resp)
+    act = np.repeat(state.active, model.dim)[lay.free]
+    r = f[lay.free][act]
+    return float(np.linalg.norm(r)), max(float(np.linalg.norm(f[lay.prescribed])), model.force_scale)
+
+
+def best_of(fn, repeat: int) -> float:
+    ts = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        ts.append(time.perf_counter() - t0)
+    return min(ts)
+
+
+def timed_solve(eq: EquilibriumSolver, state, lam: float) -> dict:
+    st0 = dict(eq.linear_solver.stats)
+    t0 = time.perf_counter()
+    rep = eq.solve(state, lam)
+    total = time.perf_counter() - t0
+    st1 = eq.linear_solver.stats
+    lin = (st1["factor_time"] - st0["factor_time"]) + (st1["solve_time"] - st0["solve_time"])
+    return {
+        "time": total,
+        "linear_time": lin,
+        "outside_time": total - lin,
+        "iterations": rep.iterations,
+        "converged": bool(rep.converged),
+        "reason": rep.reason,
+        "factorizations": int(st1["factorizations"] - st0["factorizations"]),
+        "reused": int(st1.get("reused", 0) - st0.get("reused", 0)),
+        "linear_iterations": int(st1["iterations"] - st0["iterations"]),
+        "shifts": rep.shifts,
+        "clipped": rep.clipped,
+        "_state": rep.state,
+    }
+
+
+def displacement_difference(model, x_other, state) -> float:
+    """max |x_other - x_pldem| / max |u_pldem| over the free DOFs."""
+    x = model.particles.positions + state.u
+    free = model.layout.free
+    d = (x_other - x).reshape(-1)[free]
+    return float(np.max(np.abs(d)) / np.max(np.abs(state.u.reshape(-1)[free])))
+
+
+def run(args) -> dict:
+    out: dict = {"kind": args.kind, "target": args.size}
+    warnings.simplefilter("ignore")
+    if args.kind == "plate":
+        built = cracked_plate(plate_spacing_for(args.size))
+    else:
+        built = box3d(int(round(args.size ** (1 / 3))))
+    model = built.model
+    out.update(
+        name=built.name,
+        particles=model.particles.count,
+        dofs_free=int(model.layout.free.size),
+        pairs=model.pairs.count,
+        bonds=int(model.pairs.bonded.sum()),
+        build_time=built.build_time,
+    )
+    t0 = time.perf_counter()
+    pattern = TangentPattern(model)
+    out["pattern_time"] = time.perf_counter() - t0
+    out["tangent_nnz"] = pattern.nnz
+    rtol = NewtonOptions().rtol
+    out["rtol"] = rtol
+
+    # -- find a load step below the first break ------------------------------------------
+    solvers = [s for s in args.solvers.split(",") if s]
+    main = solvers[0]
+    eq = EquilibriumSolver(model, main)
+    eq.pattern = pattern
+    state = initial_state(model)
+    probe = 0.25 * STEP
+    t0 = time.perf_counter()
+    rep = eq.solve(state, probe)
+    out["probe_time"] = time.perf_counter() - t0
+    q = stretch_q(model, rep.state)
+    lam_crit = probe / max(q, 1e-12)  # linear estimate of the first break
+    L2 = max(STEP, STEP * np.floor(0.6 * lam_crit / STEP))
+    L1 = L2 - STEP
+    out.update(L1=L1, L2=L2, first_break_linear_estimate=lam_crit)
+    state1 = initial_state(model)
+    if L1 > 0:
+        r1 = eq.solve(rep.state, L1)
+        if not r1.converged:
+            raise RuntimeError(f"solve to L1 failed: {r1.reason}")
+        state1 = r1.state
+    out["q_L1"] = stretch_q(model, state1) if L1 > 0 else 0.0
+
+    # -- one load step L1 -> L2, each linear solver -----------------------------------------
+    steps = {}
+    state2 = None
+    for name in solvers:
+        if name in args.skip_solver:
+            steps[name] = {"skipped": "est. > 10 min"}
+            continue
+        try:
+            e = eq if name == main else EquilibriumSolver(model, name)
+            e.pattern = pattern
+            res = timed_solve(e, state1, L2)
+            st = res.pop("_state")
+            if name == main:
+                state2 = st
+            steps[name] = res
+        except Exception as exc:  # noqa: BLE001
+            steps[name] = {"error": repr(exc)[:300]}
+        print(f"[{built.name}] step {name}: {steps[name]}", file=sys.stderr, flush=True)
+    out["step"] = steps
+    if state2 is None or not steps[main].get("converged"):
+        raise RuntimeError(f"load step with {main} did not converge: {steps[main]}")
+    out["q_L2"] = stretch_q(model, state2)
+    out["contacts_L2"] = int(state2.extra["response"].in_contact.sum())
+    rn, scale2 = residual_scale(model, state2)
+    out["residual_L2"] = rn / scale2
+
+    # -- components at the converged L2 state ------------------------------------------------
+    u2, intact2 = state2.u, state2.intact
+    comp = {}
+    comp["pair_response"] = best_of(lambda: pair_response(model, u2, intact2, False), 3)
+    resp = pair_response(model, u2, intact2, False)
+    comp["pair_blocks"] = best_of(lambda: pair_blocks(resp), 3)
+    blocks = pair_blocks(resp)
+    comp["assemble"] = best_of(lambda: pattern.assemble(blocks), 3)
+    comp["internal_force"] = best_of(lambda: internal_force(model, resp), 3)
+    comp["assembly_total"] = comp["pair_response"] + comp["pair_blocks"] + comp["assemble"]
+    A = pattern.assemble(blocks)
+    b = np.ones(A.shape[0])
+    try:
+        from sksparse import cholmod
+
+        t0 = time.perf_counter()
+        fac = cholmod.analyze(A, mode="supernodal", ordering_method="nesdis")
+        comp["cholmod_analyze"] = time.perf_counter() - t0
+        comp["cholmod_factor"] = best_of(lambda: fac.cholesky_inplace(A), 2)
+        comp["cholmod_solve"] = best_of(lambda: fac.solve_A(b), 3)
+        comp["rss_after_factor_mib"] = rss_mib()
+        L = fac.L()
+        cnt = np.diff(L.indptr).astype(np.float64)
+        comp["factor_nnz"] = int(L.nnz)
+        comp["factor_flops"] = float(np.sum(cnt * cnt))
+        comp["factor_gflops"] = comp["factor_flops"] / comp["cholmod_factor"] / 1e9
+        del L, fac
+    except Exception as exc:  # noqa: BLE001
+        comp["cholmod_error"] = repr(exc)[:300]
+    out["components"] = comp
+    print(f"[{built.name}] components: {comp}", file=sys.stderr, flush=True)
+
+    # -- re-equilibration after removing the 20 most stretched bonds -------------------------
+    c = model.constants
+    qb = np.where(intact2, (state2.extra["response"].s - c.R) / (c.s_d - c.R), -np.inf)
+    idx = np.argsort(qb)[-N_REMOVE:]
+    trial = state2.copy()
+    trial.intact[idx] = False
+    trial.fragment, trial.active = find_fragments(model, trial.intact)
+    out["removed_q_range"] = [float(qb[idx].min()), float(qb[idx].max())]
+    reeq = {}
+    state3 = None
+    for name in solvers:
+        if name in args.skip_solver:
+            reeq[name] = {"skipped": "est. > 10 min"}
+            continue
+        try:
+            e = eq if name == main else EquilibriumSolver(model, name)
+            e.pattern = pattern
+            res = timed_solve(e, trial, L2)
+            st = res.pop("_state")
+            if name == main:
+                state3 = st
+            reeq[name] = res
+        except Exception as exc:  # noqa: BLE001
+            reeq[name] = {"error": repr(exc)[:300]}
+        print(f"[{built.name}] re-eq {name}: {reeq[name]}", file=sys.stderr, flush=True)
+    out["reeq"] = reeq
+    out["rss_pldem_mib"] = rss_mib()
+    if state3 is not None:
+        out["contacts_reeq"] = int(state3.extra["response"].in_contact.sum())
+        _, scale3 = residual_scale(model, state3)
+    problems = {"step": (state1, L2, state2, scale2)}
+    if state3 is not None:
+        problems["reeq"] = (trial, L2, state3, scale3)
+
+    # -- peers ------------------------------------------------------------------------------
+    peers = [p for p in args.peers.split(",") if p]
+    out["peers"] = {}
+    if "lammps" in peers:
+        out["peers"]["lammps"] = {}
+        for pname, (start, lam, ref, scale) in problems.items():
+            for style in ("cg", "fire"):
+                key = f"lammps_{style}"
+                if key in args.skip_peer or "lammps" in args.skip_peer:
+                    out["peers"]["lammps"][f"{pname}_{style}"] = {"skipped": "est. > 10 min"}
+                    continue
+                out["peers"]["lammps"][f"{pname}_{style}"] = lammps_case(
+                    model, start, lam, ref, scale * rtol, style, args
+                )
+                print(
+                    f"[{built.name}] lammps {pname} {style}: "
+                    f"{ {k: v for k, v in out['peers']['lammps'][f'{pname}_{style}'].items() if k != 'log'} }",
+                    file=sys.stderr,
+                    flush=True,
+                )
+    if "dr" in peers:
+        out["peers"]["dr"] = {}
+        for pname, (start, lam, ref, scale) in problems.items():
+            if "dr" in args.skip_peer:
+                out["peers"]["dr"][pname] = {"skipped": "est. > 10 min"}
+                continue
+            out["peers"]["dr"][pname] = dr_case(model, start, lam, ref, rtol, args.dr_budget)
+            print(f"[{built.name}] dr {pname}: {out['peers']['dr'][pname]}", file=sys.stderr, flush=True)
+    out["rss_peak_mib"] = rss_mib()
+    return out
+
+
+def lammps_case(model, start, lam, ref, ftol, style, args) -> dict:
+    if not _lammps.available():
+        return {"error": "lmp not found (apt-get install -y lammps)"}
+    lay = model.layout
+    u = start.u.copy().reshape(-1)
+    u[lay.prescribed] = model.prescribed_displacement(lam)
+    x0 = model.particles.positions + u.reshape(start.u.shape)
+    R = float(model.law.well_distance(model.particles.spacing))
+    law = model.law
+    # stable explicit step for unit masses from the stiffest row (Gershgorin), for FIRE
+    from pldem.dynamics import stiffness_row_sums
+
+    rows = stiffness_row_sums(model, ref.u, ref.intact)
+    dt_crit = 2.0 / np.sqrt(rows.max())
+    with tempfile.TemporaryDirectory(prefix="pldem_lmp_") as wd:
+        info = _lammps.write_problem(wd, model, x0, start.intact)
+        try:
+            res = _lammps.run_minimize(
+                wd,
+                info,
+                style,
+                ftol=ftol,
+                dmax=0.2 * R,
+                timestep=0.25 * dt_crit,
+                nprocs=args.lammps_np,
+                timeout=args.peer_timeout,
+            )
+        except Exception as exc:  # noqa: BLE001
+            return {"error": repr(exc)[-600:]}
+    diff = displacement_difference(model, res.positions, ref)
+    # residual of LAMMPS's final positions evaluated by pldem's own force law
+    st = start.copy()
+    st.u = res.positions - model.particles.positions
+    rn, sc = residual_scale(model, st)
+    _ = law
+    return {
+        "loop_time": res.loop_time,
+        "wall_time": res.wall_time,
+        "iterations": res.iterations,
+        "force_evaluations": res.evaluations,
+        "stop": res.stop,
+        "ftol": ftol,
+        "fnorm_final": res.fnorm_final,
+        "converged": res.fnorm_final <= ftol * (1 + 1e-12),
+        "pldem_residual_at_lammps_x": rn / sc,
+        "max_rel_displacement_diff": diff,
+        "nprocs": args.lammps_np,
+        "contact_bonds": info["n_contact_bonds"],
+    }
+
+
+def dr_case(model, start, lam, ref, rtol, budget) -> dict:
+    from pldem.dynamics import RelaxOptions, relax
+
+    # per-step cost from a short run, then a step cap that fits the time budget
+    t0 = time.perf_counter()
+    relax(model, start, lam, tol=rtol, max_steps=50)
+    per_step = (time.perf_counter() - t0) / 50
+    cap = int(max(1000, budget / per_step))
+    t0 = time.perf_counter()
+    st, info = relax(model, start, lam, tol=rtol, max_steps=cap, options=RelaxOptions())
+    t = time.perf_counter() - t0
+    out = {
+        "time": t,
+        "steps": info.steps,
+        "peaks": info.peaks,
+        "converged": bool(info.converged),
+        "residual": info.residual,
+        "reason": info.reason,
+        "per_step": per_step,
+        "step_cap": cap,
+    }
+    if info.converged:
+        out["max_rel_displacement_diff"] = displacement_difference(
+            model, model.particles.positions + st.u, ref
+        )
+    else:
+        out["note"] = f"stopped at the {budget:.0f} s budget; time to tolerance not reached"
+    return out
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser()
+    p.add_argument("--kind", choices=("plate", "box3d"), default="plate")
+    p.add_argument("--size", type=float, required=True)
+    p.add_argument("--solvers", default="cholmod,amg,splu")
+    p.add_argument("--peers", default="lammps,dr")
+    p.add_argument("--skip-peer", action="append", default=[])
+    p.add_argument("--skip-solver", action="append", default=[])
+    p.add_argument("--lammps-np", type=int, default=1)
+    p.add_argument("--peer-timeout", type=float, default=900.0)
+    p.add_argument("--dr-budget", type=float, default=300.0)
+    p.add_argument("--out", required=True)
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    try:
+        res = run(args)
+    except Exception as exc:  # noqa: BLE001
+        res = {"kind": args.kind, "target": args.size, "error": repr(exc), "trace": traceback.format_exc()}
+    res["worker_time"] = time.perf_counter() - t0
+    res["rss_peak_mib"] = rss_mib()
+    with open(args.out, "w") as fh:
+        json.dump(res, fh, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,98 @@
+"""Fracture path control: event-driven stepping, crack-opening control, energy accounting."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from _builders import tension_plate
+from pldem import FractureOptions, LoadHistoryRunner, SteppingOptions
+from pldem.equilibrium import NewtonOptions, OpeningControl
+from pldem.linear_solvers import negative_pivots
+
+
+def _sent(height=40.0, spacing=1.0):
+    """Single-edge-cracked strip W = 10 mm, crack a = 5 mm at mid-height, clamped ends."""
+    y_c = height / 2 + spacing / 2
+    crack = [np.array([[-1.0, y_c], [5.0, y_c]])]
+    model, cal, _ = tension_plate(
+        "square", 10.0, height, spacing, strain=1.0, cracks=crack, rollers=False
+    )
+    X = model.particles.positions
+    a = int(np.flatnonzero((X[:, 0] == 0) & np.isclose(X[:, 1], y_c - spacing / 2))[0])
+    b = int(np.flatnonzero((X[:, 0] == 0) & np.isclose(X[:, 1], y_c + spacing / 2))[0])
+    return model, cal, OpeningControl(a, b, (0.0, 1.0))
+
+
+def _run(model, targets, mode="fixed", control=None):
+    runner = LoadHistoryRunner(
+        model, targets, "cholmod", stepping=SteppingOptions(mode=mode), control=control
+    )
+    hist = runner.run()
+    assert not runner.stopped_reason, runner.stopped_reason
+    return runner, hist
+
+
+def test_event_stepping_makes_results_independent_of_step_count():
+    model, cal, _ = _sent(30.0)
+    final = 3.0 * cal.critical_strain
+    peaks, orders = [], []
+    for n_steps in (10, 40, 160):
+        runner, hist = _run(model, np.linspace(0, final, n_steps + 1)[1:], mode="event")
+        peaks.append(max(h.reaction_before_fracture for h in hist))
+        orders.append([(r.i, r.j) for r in runner.removals])
+        # every event happened with the most stretched bond within tolerance of s_d
+        first = runner.removals[0]
+        assert 1.0 < first.stretch_ratio <= 1.0 + SteppingOptions().event_tolerance
+    assert max(peaks) == pytest.approx(min(peaks), rel=1e-3)
+    # the same crack path: the same bonds break, the first ones in the same order
+    assert all(set(o) == set(orders[0]) for o in orders)
+    assert all(o[:20] == orders[0][:20] for o in orders)
+
+
+def test_opening_control_follows_snap_back():
+    model, cal, control = _sent(60.0)
+    runner, hist = _run(model, np.linspace(0, 0.02, 81)[1:], control=control)
+    opening = np.array([h.opening for h in hist])
+    disp = np.array([h.displacement for h in hist])
+    force = np.array([h.reaction for h in hist])
+    assert np.all(np.diff(opening) > 0)  # the control grows monotonically
+    assert np.any(np.diff(disp) < 0)  # while the load point moves back: snap-back
+    assert force.max() > 5 * force[-1]  # past the peak into the softening branch
+
+
+@pytest.mark.parametrize("control", [False, True])
+def test_energy_balance_closes_every_step(control):
+    model, cal, ctrl = _sent(30.0)
+    if control:
+        runner, hist = _run(model, np.linspace(0, 0.015, 61)[1:], control=ctrl)
+    else:
+        runner, hist = _run(model, np.linspace(0, 3.0 * cal.critical_strain, 121)[1:])
+    W = np.array([h.external_work for h in hist])
+    stored = np.array([h.energy for h in hist])
+    lost = np.array([h.dissipated + h.released for h in hist])
+    assert hist[-1].broken_bonds > 0 and hist[-1].dissipated > 0
+    assert np.max(np.abs(W - stored - lost)) <= 1e-3 * W.max()
+
+
+def test_negative_pivots_count_negative_eigenvalues():
+    rng = np.random.default_rng(1)
+    Q, _ = np.linalg.qr(rng.normal(size=(30, 30)))
+    eig = np.r_[-np.arange(1, 4), np.arange(1, 28)].astype(float)
+    A = sp.csc_matrix((Q * eig) @ Q.T)
+    assert negative_pivots(A) == 3
+
+
+def test_inertia_is_reported_for_indefinite_tangents():
+    # far past the peak with over-stretched bonds still present: exact tangent indefinite
+    model, cal, _ = _sent(20.0)
+    runner = LoadHistoryRunner(
+        model,
+        [1.5 * cal.critical_strain],
+        "cholmod",
+        NewtonOptions(inertia=True),
+        FractureOptions(strategy="critical"),
+    )
+    hist = runner.run()
+    assert not runner.stopped_reason
+    if hist[-1].not_positive_definite:
+        assert hist[-1].negative_pivots >= 1
