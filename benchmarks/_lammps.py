@@ -48,7 +48,13 @@ class LammpsResult:
 def _length_classes(L: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
     key = np.round(L / spacing, 6)
     classes, inv = np.unique(key, return_inverse=True)
-    return classes * spacing, inv
+    # the class length is the exact one of its members (a rounded key would shift the
+    # stress-free length by ~1e-7 L, i.e. a force error ~K0 1e-7 L: visible at rtol)
+    exact = np.zeros(classes.size)
+    exact[inv] = L
+    spread = np.abs(L - exact[inv]).max() if L.size else 0.0
+    assert spread < 1e-12 * spacing, f"bond lengths within a class differ by {spread}"
+    return exact, inv
 
 
 def _write_tables(path: str, model: Model, lengths: np.ndarray, contact: bool, npts: int):

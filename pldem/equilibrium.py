@@ -263,8 +263,9 @@ class EquilibriumSolver:
             gap = 0.0 if control is None else opening - float(c_full @ u)
             if not first or control is not None:
                 report.residuals.append(rnorm / scale)
-                if not np.isfinite(rnorm):
-                    report.reason = "non-finite residual"
+                if not (np.isfinite(rnorm) and np.all(np.isfinite(u))):
+                    # never hand on NaN/inf: the caller cuts back or stops cleanly
+                    report.reason = "non-finite residual or displacement"
                     return report
                 increment = report.increments[-1] if report.increments else 0.0
                 gap_ok = control is None or abs(gap) <= opts.rtol * w_scale

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import scipy.sparse as sp
-
 from _builders import tension_plate
+
 from pldem import FractureOptions, LoadHistoryRunner, SteppingOptions
 from pldem.equilibrium import NewtonOptions, OpeningControl
 from pldem.linear_solvers import negative_pivots

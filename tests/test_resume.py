@@ -1,9 +1,8 @@
 """Checkpoint/resume: an interrupted and resumed run gives the uninterrupted history.
 
-Exact (text) equality needs a linear solver whose result is a pure function of
-the matrix, hence ``DETERMINISTIC_LINEAR`` (see ``tests/_runs.py``); with the
-default reused-factor CG two uninterrupted runs already differ in the last
-bits, and the resumed run is checked to that level.
+Exact (text) equality holds for every linear solver: the reused-factor CG of
+the default CHOLMOD solver has a fixed iteration budget and forgets its factor
+at every load target, where checkpoints are taken.
 """
 
 from __future__ import annotations
@@ -92,19 +91,14 @@ def test_resume_without_checkpoint(tmp_path, capsys):
     assert "nothing to resume" in capsys.readouterr().err
 
 
-def test_resume_with_default_solver_agrees_to_round_off(tmp_path):
-    """Default solver (reused-factor CG): same steps and bonds, values to ~1e-9."""
+def test_resume_with_default_solver_is_exact(tmp_path):
+    """Default solver (reused-factor CG): the resumed history is bit-identical."""
     case = write_case(tmp_path, steps=100)
     ref, out = tmp_path / "ref", tmp_path / "out"
     assert run_cli.main([str(case), "-o", str(ref), "-q"]) == 0
     assert run_cli.main([str(case), "-o", str(out), "-q"], step_hook=interrupt_after(11)) == 130
     assert run_cli.main([str(case), "-o", str(out), "-q", "--resume"]) == 0
-    a, b = read_csv_columns(ref / "history.csv"), read_csv_columns(out / "history.csv")
-    assert list(a) == list(b)
-    for name in ("step", "broken_bonds", "broken_now", "free_fragments"):
-        np.testing.assert_array_equal(a[name], b[name])
-    scale = np.abs(a["reaction"]).max()
-    np.testing.assert_allclose(b["reaction"], a["reaction"], rtol=0, atol=1e-9 * scale)
+    assert_same_outputs(ref, out)
 
 
 def _wait_for_rows(path: Path, rows: int, proc: subprocess.Popen, timeout: float) -> None:

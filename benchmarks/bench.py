@@ -1,0 +1,277 @@
+"""pldem performance benchmark against its peers (issue "Performance: faster than the peers").
+
+    python benchmarks/bench.py [--sizes 2.5e3,4e4,1.6e5] [--peers lammps,dr]
+                               [--box3d 2.7e4] [--out benchmarks/results.md]
+
+For every size a subprocess (``_worker.py``; its peak RSS is the size's own) builds
+the paper's cracked plate at a finer spacing (``_plates.py``), finds a load step
+below the first break, and measures
+
+* the model: particles, bonds, tangent nnz, pattern build time, assembly time
+  (pair_response + pair_blocks + assemble), one CHOLMOD analysis / numeric
+  factorisation / solve, factor nnz and GFLOP/s (flops = sum_j c_j^2 over the
+  column counts of L);
+* one load step L1 -> L2 and one re-equilibration after removing the 20 most
+  stretched bonds of the L2 state, with pldem's Newton and each linear solver;
+* the same two problems (same particles, force law, start, residual tolerance)
+  with LAMMPS (``lmp``: bond_style table, min_style cg and fire) and with pldem's
+  dynamic relaxation (``pldem.dynamics.relax``), and how far their final
+  positions are from pldem's equilibrium.
+
+Peers whose estimated time (scaled from the previous size as N^1.5) exceeds
+``--peer-limit`` seconds are reported as "skipped (est. > 10 min)".  The dense
+dgemm rate (4000 x 4000 numpy matmul) is measured once.  Nothing here asserts a time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def dgemm_gflops(n: int = 4000, repeat: int = 3) -> float:
+    code = (
+        "import numpy as np, time\n"
+        f"n={n}; a=np.random.rand(n,n); b=np.random.rand(n,n); a@b\n"
+        "ts=[]\n"
+        f"for _ in range({repeat}):\n"
+        "    t=time.perf_counter(); a@b; ts.append(time.perf_counter()-t)\n"
+        "print(2*n**3/min(ts)/1e9)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(out.stdout.strip())
+
+
+def run_size(kind: str, size: float, args, skip_peers: list[str], skip_solvers: list[str]) -> dict:
+    with tempfile.NamedTemporaryFile(suffix=".json", delete=False) as fh:
+        path = fh.name
+    cmd = [
+        sys.executable,
+        os.path.join(HERE, "_worker.py"),
+        "--kind",
+        kind,
+        "--size",
+        repr(size),
+        "--solvers",
+        args.solvers_big if size > args.amg_only_above else args.solvers,
+        "--peers",
+        args.peers,
+        "--lammps-np",
+        str(args.lammps_np),
+        "--dr-budget",
+        str(args.dr_budget),
+        "--out",
+        path,
+    ]
+    for p in skip_peers:
+        cmd += ["--skip-peer", p]
+    for s in skip_solvers:
+        cmd += ["--skip-solver", s]
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, stderr=None if args.verbose else subprocess.PIPE, text=True)
+    with open(path) as fh:
+        res = json.load(fh)
+    os.unlink(path)
+    res["subprocess_time"] = time.perf_counter() - t0
+    if proc.returncode != 0 and "error" not in res:
+        res["error"] = f"worker exit {proc.returncode}"
+    return res
+
+
+# -- estimates for skipping ---------------------------------------------------------------
+def peer_times(res: dict) -> dict[str, float]:
+    """Time per peer (s) of one result, for scaling to the next size."""
+    out = {}
+    lmp = res.get("peers", {}).get("lammps", {})
+    for key in ("cg", "fire"):
+        ts = [v.get("loop_time") for k, v in lmp.items() if k.endswith(key) and "loop_time" in v]
+        if ts:
+            out[f"lammps_{key}"] = sum(ts)
+    dr = res.get("peers", {}).get("dr", {})
+    ts = [v["time"] for v in dr.values() if "time" in v]
+    if ts:
+        # an unconverged run is only a lower bound: scale the budget it used
+        out["dr"] = sum(ts) * (1.0 if all(v.get("converged") for v in dr.values() if "time" in v) else 3.0)
+    for name, step in res.get("step", {}).items():
+        if "time" in step:
+            t = step["time"] + res.get("reeq", {}).get(name, {}).get("time", 0.0)
+            out[f"solver_{name}"] = t
+    return out
+
+
+def fmt(x, spec=".3g", unit=""):
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    try:
+        return f"{x:{spec}}{unit}"
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def size_table(res: dict, dgemm: float) -> str:
+    """Markdown table of one size."""
+    if "error" in res and "particles" not in res:
+        return f"### size {res.get('target')}: ERROR\n\n```\n{res.get('trace', res['error'])}\n```\n"
+    c = res.get("components", {})
+    rows = [
+        ("model", res.get("name")),
+        ("particles / bonds / pairs", f"{res['particles']:,} / {res['bonds']:,} / {res['pairs']:,}"),
+        ("free DOFs / tangent nnz", f"{res['dofs_free']:,} / {res['tangent_nnz']:,}"),
+        ("build (lattice+pairs+calibration) / pattern build", f"{fmt(res['build_time'])} s / {fmt(res['pattern_time'])} s"),
+        (
+            "assembly: pair_response + pair_blocks + assemble",
+            f"{fmt(c.get('pair_response'))} + {fmt(c.get('pair_blocks'))} + {fmt(c.get('assemble'))}"
+            f" = {fmt(c.get('assembly_total'))} s",
+        ),
+        ("internal_force", f"{fmt(c.get('internal_force'))} s"),
+        (
+            "CHOLMOD analyse / factorise / solve",
+            f"{fmt(c.get('cholmod_analyze'))} / {fmt(c.get('cholmod_factor'))} / {fmt(c.get('cholmod_solve'))} s"
+            if "cholmod_factor" in c
+            else c.get("cholmod_error", "-"),
+        ),
+        (
+            "factor nnz / flops / GFLOP/s (dgemm)",
+            f"{c.get('factor_nnz', 0):,} / {fmt(c.get('factor_flops'))} / "
+            f"{fmt(c.get('factor_gflops'))} ({fmt(dgemm)})"
+            if "factor_nnz" in c
+            else "-",
+        ),
+        ("load step L1 -> L2 (max stretch q at L2)", f"{res['L1']:.3g} -> {res['L2']:.3g} (q = {res['q_L2']:.3f})"),
+        ("peak RSS (whole worker) / after pldem", f"{fmt(res.get('rss_peak_mib'), '.0f')} MiB / {fmt(res.get('rss_pldem_mib'), '.0f')} MiB"),
+    ]
+    out = [f"### {res['name']} ({res['particles']:,} particles)\n", "| quantity | value |", "|---|---|"]
+    out += [f"| {a} | {b} |" for a, b in rows]
+    out.append("")
+    # solver comparison
+    out += [
+        "| problem | method | time (s) | iterations | outside linear solver | max rel. diff vs pldem | note |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    main = next(iter(res.get("step", {})), None)
+    for prob, label in (("step", "load step"), ("reeq", f"re-eq. after {20} removals")):
+        base = res.get(prob, {}).get(main, {}).get("time")
+        for name, r in res.get(prob, {}).items():
+            if "time" not in r:
+                out.append(f"| {label} | pldem Newton + {name} | {r.get('skipped', r.get('error', '-'))} | | | | |")
+                continue
+            frac = r["outside_time"] / r["linear_time"] if r["linear_time"] > 0 else float("nan")
+            note = (
+                f"{r['factorizations']} factorisations, {r['reused']} reused-factor PCG solves"
+                if name == "cholmod"
+                else f"{r['factorizations']} setups, {r['linear_iterations']} CG its"
+                if name == "amg"
+                else f"{r['factorizations']} LU"
+            )
+            if not r["converged"]:
+                note += f"; NOT CONVERGED: {r['reason']}"
+            out.append(
+                f"| {label} | pldem Newton + {name} | {r['time']:.3g} | {r['iterations']} | "
+                f"{r['outside_time']:.3g} s ({100 * frac:.0f}% of solver) | ref. | {note} |"
+            )
+        lmp = res.get("peers", {}).get("lammps", {})
+        for style in ("cg", "fire"):
+            r = lmp.get(f"{prob}_{style}")
+            if r is None:
+                continue
+            if "loop_time" not in r:
+                out.append(f"| {label} | LAMMPS minimize {style} | {r.get('skipped', r.get('error', '-'))} | | | | |")
+                continue
+            ratio = r["loop_time"] / base if base else float("nan")
+            out.append(
+                f"| {label} | LAMMPS minimize {style} ({r['nprocs']} proc) | {r['loop_time']:.3g} "
+                f"(**{ratio:.1f}x** pldem) | {r['iterations']} ({r['force_evaluations']} force evals) | | "
+                f"{r['max_rel_displacement_diff']:.1e} | stop: {r['stop']}; |f| {r['fnorm_final']:.2e} <= ftol "
+                f"{r['ftol']:.2e}: {r['converged']}; pldem residual at LAMMPS x {r['pldem_residual_at_lammps_x']:.1e} |"
+            )
+        dr = res.get("peers", {}).get("dr", {}).get(prob)
+        if dr is not None:
+            if "time" not in dr:
+                out.append(f"| {label} | pldem dynamic relaxation | {dr.get('skipped', dr.get('error', '-'))} | | | | |")
+            else:
+                ratio = dr["time"] / base if base else float("nan")
+                conv = "converged" if dr["converged"] else f"NOT converged (residual {dr['residual']:.1e}): lower bound"
+                out.append(
+                    f"| {label} | pldem dynamic relaxation | {dr['time']:.3g} (**{ratio:.0f}x** pldem) | "
+                    f"{dr['steps']} steps | | {fmt(dr.get('max_rel_displacement_diff'), '.1e')} | {conv}, "
+                    f"{dr['peaks']} KE peaks |"
+                )
+    out.append("")
+    return "\n".join(out)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--sizes", default="2.5e3,4e4,1.6e5", help="plate sizes (particles), comma separated")
+    p.add_argument("--box3d", default="2.7e4", help="3D simple-cubic box sizes (particles); '' for none")
+    p.add_argument("--peers", default="lammps,dr")
+    p.add_argument("--solvers", default="cholmod,amg,splu")
+    p.add_argument("--solvers-big", default="amg", help="linear solvers above --amg-only-above")
+    p.add_argument("--amg-only-above", type=float, default=5e5)
+    p.add_argument("--peer-limit", type=float, default=600.0, help="skip a peer estimated above this (s)")
+    p.add_argument("--lammps-np", type=int, default=1)
+    p.add_argument("--dr-budget", type=float, default=120.0, help="time cap per DR solve (s)")
+    p.add_argument("--out", default=os.path.join(HERE, "results.md"))
+    p.add_argument("--json", default=None, help="also write the raw results here")
+    p.add_argument("--verbose", action="store_true", help="show the workers' progress on stderr")
+    args = p.parse_args(argv)
+
+    t_start = time.perf_counter()
+    dgemm = dgemm_gflops()
+    print(f"dense dgemm (numpy matmul 4000x4000): {dgemm:.1f} GFLOP/s", flush=True)
+    jobs = [("plate", float(s)) for s in args.sizes.split(",") if s]
+    jobs += [("box3d", float(s)) for s in args.box3d.split(",") if s]
+    results, last = [], {}
+    for kind, size in jobs:
+        skip_peers, skip_solvers = [], []
+        prev = last.get(kind)
+        if prev is not None:
+            scale = (size / prev["particles"]) ** 1.5
+            for key, t in peer_times(prev).items():
+                if t * scale > args.peer_limit:
+                    if key.startswith("solver_"):
+                        skip_solvers.append(key[7:])
+                    else:
+                        skip_peers.append(key)
+        if skip_peers or skip_solvers:
+            print(f"  skipping (est. > {args.peer_limit:.0f} s): {skip_peers + skip_solvers}", flush=True)
+        print(f"running {kind} {size:g} ...", flush=True)
+        res = run_size(kind, size, args, skip_peers, skip_solvers)
+        results.append(res)
+        if "particles" in res:
+            last[kind] = res
+        table = size_table(res, dgemm)
+        print(table, flush=True)
+    total = time.perf_counter() - t_start
+    with open(args.out, "w") as fh:
+        fh.write("# pldem benchmark results\n\n")
+        fh.write(
+            f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers {args.peers}`"
+            f" on {platform.node()} ({os.cpu_count()} cores, Python {platform.python_version()}), "
+            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, total {total:.0f} s. "
+            f"Load average at the end: {os.getloadavg()[0]:.2f}.\n\n"
+            f"Dense dgemm (numpy 4000x4000): **{dgemm:.1f} GFLOP/s**. Residual tolerance everywhere: "
+            "|r_free| <= 1e-8 max(|reactions|, F_ref) (LAMMPS: ftol = that number, 2-norm of the "
+            "global force vector). Times are wall-clock seconds; LAMMPS's is its own minimisation loop time.\n\n"
+        )
+        for res in results:
+            fh.write(size_table(res, dgemm) + "\n")
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump({"dgemm_gflops": dgemm, "results": results}, fh, indent=1, default=float)
+    print(f"wrote {args.out} (total {total:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
