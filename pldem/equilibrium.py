@@ -37,6 +37,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .assembly import (
+    PairResponse,
     TangentPattern,
     apply_blocks,
     internal_force,
@@ -199,6 +200,12 @@ class EquilibriumSolver:
         R = self.model.constants.R[intact]
         return float(well_depth(self.model.law.K0, R, self.model.law.n).sum())
 
+    def _admissible(self, resp: PairResponse, intact: NDArray[np.bool_]) -> bool:
+        """Whether every interacting pair of ``resp`` has ``s > 0`` and finite energy."""
+        relevant = intact | (resp.s < self.model.constants.contact_s)
+        s = resp.s[relevant]
+        return bool(np.all(s > 0) and np.all(np.isfinite(resp.energy[relevant])))
+
     def feasible(self, u: Array, intact: NDArray[np.bool_]) -> bool:
         """Whether every pair has ``s > 0`` at displacements ``u`` [n, dim]."""
         _, e, _ = pair_geometry(self.model, u)
@@ -322,14 +329,14 @@ class EquilibriumSolver:
             for _ in range(opts.max_line_search):
                 u[:] = base
                 u[lay.free] += alpha * du_f
-                scale_c = 1.0 if control is None else alpha
-                u[lay.prescribed] += scale_c * du_c
-                if self.feasible(new.u, new.intact):
-                    if not check_energy:
-                        break
+                u[lay.prescribed] += (1.0 if control is None else alpha) * du_c
+                with np.errstate(all="ignore"):  # s <= 0 gives inf/nan: rejected just below
                     trial = pair_response(model, new.u, new.intact, clip)
-                    if float(trial.energy.sum()) <= energy0 + 1e-4 * alpha * slope + noise:
-                        break
+                if self._admissible(trial, new.intact) and (
+                    not check_energy
+                    or float(trial.energy.sum()) <= energy0 + 1e-4 * alpha * slope + noise
+                ):
+                    break
                 alpha *= 0.5
             else:
                 u[:] = base
@@ -344,7 +351,8 @@ class EquilibriumSolver:
             self.total_iterations += 1
             u_ref = max(float(np.linalg.norm(u[lay.free])), u_scale_floor)
             report.increments.append(alpha * float(np.linalg.norm(du_f)) / u_ref)
-            resp = pair_response(model, new.u, new.intact, clip)
+            resp = trial  # the line search evaluated the accepted point
+
             blocks = pair_blocks(resp)
             f = internal_force(model, resp)
         new.load_factor = float(load_factor) if control is None else lam

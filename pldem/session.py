@@ -1,0 +1,599 @@
+"""A run session: validation, the output directory, the load loop, checkpoints.
+
+Contract
+--------
+:func:`prepare` validates a case and its output directory (nothing is
+written on failure; :class:`RunError` carries the one-line message).
+:class:`RunSession` then drives a :class:`~pldem.loading.LoadHistoryRunner`,
+writes the files of :mod:`pldem.output` atomically as it goes, checkpoints at
+load targets, and maps the outcome to an exit code (``EXIT_*``).  The CLI
+(:mod:`pldem.cli.run`) is a thin layer over this module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import re
+import shutil
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .checkpoint import (
+    Checkpoint,
+    CheckpointError,
+    check_matches,
+    fingerprint,
+    load_checkpoint,
+    save_checkpoint,
+)
+from .equilibrium import EquilibriumSolver, NewtonReport
+from .loading import LoadHistoryRunner, StepRecord
+from .output import (
+    VTU_DIR,
+    AtomicLogHandler,
+    BackgroundWriter,
+    PvdEntry,
+    atomic_write,
+    history_text,
+    plot_force_displacement,
+    pvd_text,
+    removals_text,
+    state_mesh,
+    vtu_name,
+    write_vtu,
+)
+from .progress import RunProgress
+from .state import State
+
+log = logging.getLogger("pldem.run")
+
+EXIT_OK, EXIT_STOPPED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
+FLUSH_SECONDS = 1.0
+"""Text files and the checkpoint are rewritten at most this often (and at the end):
+each rewrite is a whole file, so per-step rewrites would cost O(steps^2)."""
+MARKERS = ("case.toml", "history.csv", "checkpoint.npz", "run.log", "result.pvd")
+
+StepHook = Callable[[StepRecord, State], None]
+
+
+class RunError(Exception):
+    """A problem reported as one ``pldem: error:`` line with exit code 2."""
+
+
+# -- preparation: validation and the output directory ---------------------------
+@dataclass(frozen=True)
+class Job:
+    """A validated run: setup, case, output directory and optional checkpoint."""
+
+    setup: object
+    case: object
+    outdir: Path
+    checkpoint: Checkpoint | None
+
+
+def _read_case(path: str | None):
+    from .case import default_case_text, load_case, parse_case
+
+    if path is None:
+        return parse_case(default_case_text(), "cracked_plate.toml")
+    return load_case(path)
+
+
+def _is_output_dir(d: Path) -> bool:
+    return any((d / name).exists() for name in MARKERS)
+
+
+def _prepare_fresh(outdir: Path, force: bool, text: str) -> None:
+    if outdir.exists() or outdir.is_symlink():
+        if not outdir.is_dir():
+            raise RunError(f"output path {outdir} exists and is not a directory")
+        if any(outdir.iterdir()):
+            if not force:
+                raise RunError(
+                    f"output directory {outdir} exists; use --force to overwrite it "
+                    "or --resume to continue it"
+                )
+            if not _is_output_dir(outdir):
+                # --force wipes directories pldem wrote, never an arbitrary one
+                raise RunError(
+                    f"output directory {outdir} is not empty and holds no pldem output; "
+                    "refusing to wipe it"
+                )
+            try:
+                shutil.rmtree(outdir)
+            except OSError as exc:
+                raise RunError(f"cannot wipe output directory {outdir}: {exc}") from None
+    try:
+        (outdir / VTU_DIR).mkdir(parents=True, exist_ok=True)
+        atomic_write(outdir / "case.toml", text)
+    except OSError as exc:
+        raise RunError(f"cannot write output directory {outdir}: {exc.strerror or exc}") from None
+
+
+def prepare(args: argparse.Namespace) -> Job:
+    """Validate the case and the output directory; raises :class:`RunError` or CaseError."""
+    from .case import build_setup, parse_case
+
+    case = _read_case(args.case)
+    outdir = Path(args.output or case.output.directory)
+    if not args.resume:
+        setup = build_setup(case)
+        _prepare_fresh(outdir, args.force, case.text)
+        return Job(setup, case, outdir, None)
+    saved = outdir / "case.toml"
+    try:
+        text = saved.read_text(encoding="utf-8")
+    except OSError:
+        raise RunError(f"nothing to resume: {saved} not found") from None
+    if args.case is not None and case.text != text:
+        raise RunError(f"{args.case} differs from {saved}; resume uses the case it started with")
+    case = parse_case(text, str(saved))
+    setup = build_setup(case)
+    try:
+        ck = load_checkpoint(outdir / "checkpoint.npz")
+        check_matches(ck, setup.model, setup.load_factors)
+    except CheckpointError as exc:
+        raise RunError(str(exc)) from None
+    return Job(setup, case, outdir, ck)
+
+
+# -- interrupts -----------------------------------------------------------------
+class InterruptGuard:
+    """SIGINT/SIGTERM become KeyboardInterrupt, but never in the middle of a write.
+
+    Outside :meth:`critical` a signal raises at once (a long Newton solve is
+    abandoned; the run resumes from its last checkpoint).  Inside, it is
+    remembered and raised when the outermost critical section ends.
+    """
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending = False
+        self.signum: int | None = None
+        self._previous: dict[int, object] = {}
+
+    def _handler(self, signum: int, frame) -> None:
+        self.signum = signum
+        if self.depth:
+            self.pending = True
+            return
+        raise KeyboardInterrupt
+
+    def install(self) -> None:
+        if threading.current_thread() is not threading.main_thread():
+            return  # signal handlers can only be set from the main thread
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self._previous[sig] = signal.signal(sig, self._handler)
+
+    def restore(self) -> None:
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous.clear()
+
+    @contextlib.contextmanager
+    def critical(self) -> Iterator[None]:
+        self.depth += 1
+        try:
+            yield
+        finally:
+            self.depth -= 1
+        if self.depth == 0 and self.pending:
+            self.pending = False
+            raise KeyboardInterrupt
+
+
+# -- the run ----------------------------------------------------------------------
+class ObservedSolver(EquilibriumSolver):
+    """Equilibrium solver that reports every Newton solve (for the progress display)."""
+
+    def __init__(self, *args, on_solve: Callable[[NewtonReport], None] | None = None, **kw):
+        super().__init__(*args, **kw)
+        self.on_solve = on_solve
+
+    def solve(self, state: State, load_factor: float) -> NewtonReport:
+        report = super().solve(state, load_factor)
+        if self.on_solve is not None:
+            self.on_solve(report)
+        return report
+
+
+@dataclass
+class ResumePoint:
+    """The latest converged state at a target boundary and the outputs up to it."""
+
+    state: State
+    n_rows: int
+    n_removals: int
+    n_vtu: int
+    next_target: int
+
+
+class RunSession:
+    """One execution of a :class:`Job` (fresh or resumed); :meth:`execute` returns the exit code.
+
+    Parameters
+    ----------
+    job : Job
+    quiet : bool
+        No progress display and no summary line.
+    step_hook : callable, optional
+        Called as ``step_hook(record, state)`` after each converged step has
+        been written (tests raise KeyboardInterrupt from it).
+    """
+
+    def __init__(self, job: Job, quiet: bool = False, step_hook: StepHook | None = None) -> None:
+        self.job = job
+        self.setup = job.setup
+        self.model = job.setup.model
+        self.targets = np.asarray(job.setup.load_factors, dtype=float)
+        self.out = job.outdir
+        self.quiet = quiet
+        self.step_hook = step_hook
+        self.guard = InterruptGuard()
+        self.fingerprint = fingerprint(self.model, self.targets)
+        self.rows: list[dict] = []
+        self.vtu: list[PvdEntry] = []
+        self.last_written_step = -1
+        self.resume_point: ResumePoint | None = None
+        self._saved_point: ResumePoint | None = None
+        self._last_flush = 0.0
+        self.t0 = time.perf_counter()
+
+    # -- bookkeeping ----------------------------------------------------------
+    def next_target(self, load_factor: float) -> int:
+        """Number of targets reached at ``load_factor`` (the runner's 1e-15 tolerance)."""
+        return int(np.searchsorted(self.targets, load_factor + 1e-15, side="right"))
+
+    def at_boundary(self, load_factor: float) -> bool:
+        """Whether ``load_factor`` is one of the targets (or the start, 0)."""
+        k = self.next_target(load_factor)
+        return load_factor == 0.0 or (k > 0 and abs(self.targets[k - 1] - load_factor) <= 1e-15)
+
+    def mark(self, state: State) -> None:
+        """Remember ``state`` as the resume point if it sits at a target boundary."""
+        if self.at_boundary(state.load_factor):
+            st = state.copy()
+            st.extra = {"released": float(state.extra.get("released", 0.0))}
+            self.resume_point = ResumePoint(
+                st,
+                len(self.rows),
+                len(self.runner.removals),
+                len(self.vtu),
+                self.next_target(state.load_factor),
+            )
+
+    def checkpoint(self, status: str, reason: str = "") -> Checkpoint:
+        rp = self.resume_point
+        assert rp is not None
+        return Checkpoint(
+            state=rp.state,
+            removals=self.runner.removals[: rp.n_removals],
+            history=self.rows[: rp.n_rows],
+            vtu=self.vtu[: rp.n_vtu],
+            next_target=rp.next_target,
+            fingerprint=self.fingerprint,
+            status=status,
+            stopped_reason=reason,
+            info={"pldem": __version__, "case": self.job.case.source},
+        )
+
+    # -- writes ---------------------------------------------------------------
+    def write_vtu(self, state: State) -> None:
+        """Queue the VTU of ``state``; :meth:`flush` waits for it before listing it."""
+        name = vtu_name(state.step)
+        self.writer.submit(write_vtu, self.out / name, state_mesh(self.model, state))
+        self.vtu.append(PvdEntry(state.step, float(state.load_factor), name))
+        self.last_written_step = state.step
+
+    def flush(self, status: str = "running", reason: str = "", force: bool = False) -> None:
+        """Rewrite the text files (and the checkpoint, if the resume point moved)."""
+        now = time.perf_counter()
+        if not force and now - self._last_flush < FLUSH_SECONDS:
+            return
+        self.writer.wait()  # the PVD and the checkpoint list only VTUs already on disk
+        atomic_write(self.out / "history.csv", history_text(self.rows))
+        # removals of converged steps only: a step cut short by an interrupt has appended some
+        atomic_write(
+            self.out / "removals.csv", removals_text(self.runner.removals[: self.n_removals])
+        )
+        atomic_write(self.out / "result.pvd", pvd_text(self.vtu))
+        if force or self.resume_point is not self._saved_point:
+            save_checkpoint(self.out / "checkpoint.npz", self.checkpoint(status, reason))
+            self._saved_point = self.resume_point
+        self.log_handler.flush()
+        self._last_flush = time.perf_counter()
+
+    def write_plot(self) -> None:
+        cols = {k: np.array([float(r[k]) for r in self.rows]) for k in ("displacement", "reaction")}
+        plot_force_displacement(cols, self.out / "force_displacement.png", self.job.case.title)
+
+    # -- logging --------------------------------------------------------------
+    def log_header(self) -> None:
+        s, m = self.setup, self.model
+        case = self.job.case
+        log.info("pldem %s run: case %s (%s)", __version__, case.source, case.title or "untitled")
+        log.info(
+            "model: %d particles (%dD), %d pairs, %d bonded; %d prescribed DOFs",
+            m.particles.count,
+            m.dim,
+            m.pairs.count,
+            int(np.count_nonzero(m.pairs.bonded)),
+            m.layout.prescribed.size,
+        )
+        cal = s.calibration
+        log.info(
+            "calibration: K0 %.6g N/mm, critical strain %.6g, E %.6g MPa, f_t %.6g MPa",
+            cal.K0,
+            cal.critical_strain,
+            cal.youngs_modulus,
+            cal.tensile_strength,
+        )
+        log.info("linear solver: %s", self.runner.equilibrium.linear_solver.describe())
+        log.info("newton: %s", s.newton)
+        log.info("fracture: %s", s.fracture)
+        log.info("stepping: %s", s.stepping)
+        name, comp, value = self.runner.loaded
+        log.info(
+            "loading: %d targets in (%.6g, %.6g]; loaded set %r, axis %s, %.6g mm at load 1",
+            self.targets.size,
+            0.0,
+            self.targets[-1] if self.targets.size else 0.0,
+            name,
+            "xyz"[comp],
+            value,
+        )
+        log.info("output: %s (VTU every %d steps)", self.out, s.output.every)
+
+    @staticmethod
+    def log_step(rec: StepRecord) -> None:
+        log.info(
+            "step %d: load factor %.6g, displacement %.6g mm, reaction %.6g N, newton %d, "
+            "rounds %d, broken %d (+%d), cutbacks %d, free fragments %d",
+            rec.step,
+            rec.load_factor,
+            rec.displacement,
+            rec.reaction,
+            rec.newton_iterations,
+            rec.fracture_rounds,
+            rec.broken_bonds,
+            rec.broken_now,
+            rec.cutbacks,
+            rec.free_fragments,
+        )
+
+    # -- driver ---------------------------------------------------------------
+    def make_runner(self, progress: RunProgress) -> LoadHistoryRunner:
+        s = self.setup
+        ck = self.job.checkpoint
+
+        def on_solve(rep: NewtonReport) -> None:
+            progress.solve(rep.iterations, rep.residuals[-1] if rep.residuals else None)
+
+        eq = ObservedSolver(self.model, s.linear_solver, s.newton, on_solve=on_solve)
+        runner = LoadHistoryRunner(
+            self.model,
+            self.targets,
+            fracture=s.fracture,
+            stepping=s.stepping,
+            equilibrium=eq,
+            state=ck.state if ck else None,
+            removals=ck.removals if ck else None,
+        )
+        runner.loaded = self.loaded_set(runner)
+        return runner
+
+    def loaded_set(self, runner: LoadHistoryRunner) -> tuple[str, int, float]:
+        """The case's loaded set and axis with its value at load factor 1 (mm)."""
+        name = getattr(self.setup, "loaded_set", "")
+        comp = int(getattr(self.setup, "loaded_component", 0))
+        for c in self.model.constraints:
+            if c.name == name:
+                values = dict(zip(c.components, c.values))
+                return name, comp, float(values.get(comp, 0.0))
+        return runner.loaded
+
+    def start(self) -> None:
+        ck = self.job.checkpoint
+        if ck is None:
+            st = self.runner.state
+            self.rows = [self.runner.record(st, 0, 0, 0, 0).row()]
+            self.write_vtu(st)
+            self.mark(st)
+            return
+        self.rows = list(ck.history)
+        self.vtu = list(ck.vtu)
+        self.last_written_step = self.vtu[-1].step if self.vtu else -1
+        self.mark(self.runner.state)
+        self._saved_point = None
+        # VTUs past the checkpoint (and temporaries of a killed write) are recomputed
+        pattern = re.compile(r"step_(\d+)\.vtu$")
+        for d in (self.out, self.out / VTU_DIR):
+            for f in d.glob(".*.tmp"):
+                f.unlink(missing_ok=True)
+        for f in (self.out / VTU_DIR).glob("step_*.vtu"):
+            mt = pattern.search(f.name)
+            if mt and int(mt.group(1)) > ck.state.step:
+                f.unlink(missing_ok=True)
+        log.info(
+            "resumed from checkpoint (%s) at step %d, load factor %.6g, next target %d of %d",
+            ck.status,
+            ck.state.step,
+            ck.state.load_factor,
+            ck.next_target + 1,
+            self.targets.size,
+        )
+
+    def execute(self) -> int:
+        """Run to the end; returns the exit code."""
+        pkg_log = logging.getLogger("pldem")
+        saved = (pkg_log.level, pkg_log.propagate)
+        self.log_handler = AtomicLogHandler(self.out / "run.log")
+        self.writer = BackgroundWriter()
+        pkg_log.addHandler(self.log_handler)
+        pkg_log.setLevel(logging.INFO)
+        pkg_log.propagate = False  # the progress display owns stderr during the run
+        self.guard.install()
+        try:
+            return self._execute()
+        except OSError as exc:
+            print(f"pldem: error: writing output failed: {exc}", file=sys.stderr)
+            log.error("writing output failed: %s", exc)
+            return EXIT_STOPPED
+        finally:
+            with contextlib.suppress(OSError):
+                self.writer.close()
+            self.guard.restore()
+            pkg_log.removeHandler(self.log_handler)
+            with contextlib.suppress(OSError):
+                self.log_handler.close()
+            pkg_log.setLevel(saved[0])
+            pkg_log.propagate = saved[1]
+
+    def _execute(self) -> int:
+        ck = self.job.checkpoint
+        if ck is not None and ck.status == "finished":
+            self.say(f"{self.out}: run already finished; nothing to resume")
+            return EXIT_OK
+        every = max(1, int(self.setup.output.every))
+        done = ck.next_target if ck else 0
+        plain_every = max(1, round(self.targets.size / 20))
+        progress = RunProgress(self.targets.size, done, self.quiet, plain_every=plain_every)
+        self.progress = progress
+        interrupted = False
+        last: State | None = None
+        try:
+            with self.guard.critical():
+                self.runner = self.make_runner(progress)
+                self.n_removals = len(self.runner.removals)
+                self.log_header()
+                self.start()
+                self.flush(force=True)
+            last = self.runner.state
+            with progress:
+
+                def on_event(kind: str, info: dict) -> None:
+                    text = f"{kind} at load factor {info['load_factor']:.6g}: {info['reason']}"
+                    log.info("%s", text)
+                    progress.message(text)
+
+                for rec, st in self.runner.steps(on_event):
+                    with self.guard.critical():
+                        last = st
+                        self.rows.append(rec.row())
+                        self.n_removals = len(self.runner.removals)
+                        self.log_step(rec)
+                        if st.step % every == 0:
+                            self.write_vtu(st)
+                        self.mark(st)
+                        self.flush()
+                    progress.step(
+                        st.step,
+                        st.load_factor,
+                        self.next_target(st.load_factor),
+                        rec.newton_iterations,
+                        rec.broken_bonds,
+                        rec.reaction,
+                    )
+                    if self.step_hook is not None:
+                        self.step_hook(rec, st)
+        except KeyboardInterrupt:
+            interrupted = True
+        except OSError:
+            raise  # output trouble: reported by execute()
+        except Exception as exc:  # a crash in the solver: keep what converged, say why
+            self.guard.depth += 1
+            return self.finish_crashed(exc)
+        self.guard.depth += 1  # from here on signals wait: the final writes must complete
+        if interrupted:
+            return self.finish_interrupted()
+        reason = self.runner.stopped_reason
+        if last is not None and last.step != self.last_written_step:
+            self.write_vtu(last)
+        if not reason:
+            self.mark(last)
+        status = "stopped" if reason else "finished"
+        if reason:
+            log.error("solver gave up: %s", reason)
+        self.log_summary(status)
+        self.flush(status, reason, force=True)
+        self.write_plot()
+        if reason:
+            print(f"pldem: solver gave up: {reason}", file=sys.stderr)
+            self.say(f"results up to step {last.step} kept in {self.out}")
+            return EXIT_STOPPED
+        self.say(self.summary_line())
+        return EXIT_OK
+
+    def finish_interrupted(self) -> int:
+        name = {signal.SIGTERM: "SIGTERM", signal.SIGINT: "SIGINT"}.get(self.guard.signum, "")
+        rp = self.resume_point
+        log.warning(
+            "interrupted%s after step %d; checkpoint at step %d (load factor %.6g)",
+            f" by {name}" if name else "",
+            self.rows[-1]["step"] if self.rows else 0,
+            rp.state.step,
+            rp.state.load_factor,
+        )
+        self.flush("interrupted", force=True)
+        with contextlib.suppress(Exception):
+            self.write_plot()
+        print(
+            f"pldem: interrupted; checkpoint at step {rp.state.step}. "
+            f"Continue with: pldem run --resume -o {self.out}",
+            file=sys.stderr,
+        )
+        return EXIT_INTERRUPTED
+
+    def finish_crashed(self, exc: Exception) -> int:
+        log.error("run failed", exc_info=exc)
+        if self.resume_point is not None and getattr(self, "runner", None) is not None:
+            with contextlib.suppress(Exception):
+                self.flush("interrupted", force=True)
+        print(
+            f"pldem: error: run failed: {type(exc).__name__}: {exc} (traceback in "
+            f"{self.out / 'run.log'}; results and checkpoint up to the last converged step kept)",
+            file=sys.stderr,
+        )
+        return EXIT_STOPPED
+
+    # -- summaries ------------------------------------------------------------
+    def stats(self) -> tuple[float, float, int, int]:
+        F = np.array([float(r["reaction"]) for r in self.rows])
+        broken = int(self.rows[-1]["broken_bonds"]) if self.rows else 0
+        steps = int(self.rows[-1]["step"]) if self.rows else 0
+        return (float(F.max()) if F.size else 0.0, float(F[-1]) if F.size else 0.0, broken, steps)
+
+    def summary_line(self) -> str:
+        peak, final, broken, steps = self.stats()
+        return (
+            f"finished {steps} steps in {time.perf_counter() - self.t0:.1f} s: peak reaction "
+            f"{peak:.6g} N, final {final:.6g} N, {broken} broken bonds; output in {self.out}"
+        )
+
+    def log_summary(self, status: str) -> None:
+        peak, final, broken, steps = self.stats()
+        log.info(
+            "%s after step %d (%.1f s wall): peak reaction %.6g N, final reaction %.6g N, "
+            "%d broken bonds, %d Newton iterations in this session",
+            status,
+            steps,
+            time.perf_counter() - self.t0,
+            peak,
+            final,
+            broken,
+            self.runner.equilibrium.total_iterations,
+        )
+
+    def say(self, text: str) -> None:
+        if not self.quiet:
+            print(f"pldem: {text}", file=sys.stderr)
