@@ -30,6 +30,7 @@ from pldem.equilibrium import EquilibriumSolver, NewtonOptions  # noqa: E402
 from pldem.fracture import find_fragments  # noqa: E402
 from pldem.state import initial_state  # noqa: E402
 
+_PARTIAL: dict = {}
 STEP = 0.01  # load-factor increment of the paper case (100 steps to 0.1 mm)
 N_REMOVE = 20
 
@@ -98,6 +99,7 @@ def displacement_difference(model, x_other, state) -> float:
 
 def run(args) -> dict:
     out: dict = {"kind": args.kind, "target": args.size}
+    _PARTIAL["out"] = out
     warnings.simplefilter("ignore")
     if args.kind == "plate":
         built = cracked_plate(plate_spacing_for(args.size))
@@ -360,11 +362,18 @@ def main(argv=None) -> int:
     p.add_argument("--dr-budget", type=float, default=300.0)
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
+    import signal
+
+    def _terminated(*_):
+        raise SystemExit("terminated (SIGTERM)")
+
+    signal.signal(signal.SIGTERM, _terminated)
     t0 = time.perf_counter()
     try:
         res = run(args)
-    except Exception as exc:  # noqa: BLE001
-        res = {"kind": args.kind, "target": args.size, "error": repr(exc), "trace": traceback.format_exc()}
+    except BaseException as exc:  # noqa: BLE001  (keep what was measured so far)
+        res = dict(_PARTIAL.get("out", {"kind": args.kind, "target": args.size}))
+        res.update(error=repr(exc), trace=traceback.format_exc())
     res["worker_time"] = time.perf_counter() - t0
     res["rss_peak_mib"] = rss_mib()
     with open(args.out, "w") as fh:

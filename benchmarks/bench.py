@@ -219,6 +219,9 @@ def main(argv=None) -> int:
     p.add_argument("--solvers-big", default="amg", help="linear solvers above --amg-only-above")
     p.add_argument("--amg-only-above", type=float, default=5e5)
     p.add_argument("--peer-limit", type=float, default=600.0, help="skip a peer estimated above this (s)")
+    p.add_argument(
+        "--fire-max", type=float, default=1e4, help="run LAMMPS FIRE only up to this many particles"
+    )
     p.add_argument("--lammps-np", type=int, default=1)
     p.add_argument("--dr-budget", type=float, default=120.0, help="time cap per DR solve (s)")
     p.add_argument("--out", default=os.path.join(HERE, "results.md"))
@@ -243,6 +246,8 @@ def main(argv=None) -> int:
                         skip_solvers.append(key[7:])
                     else:
                         skip_peers.append(key)
+        if size > args.fire_max and "lammps_fire" not in skip_peers:
+            skip_peers.append("lammps_fire")
         if skip_peers or skip_solvers:
             print(f"  skipping (est. > {args.peer_limit:.0f} s): {skip_peers + skip_solvers}", flush=True)
         print(f"running {kind} {size:g} ...", flush=True)

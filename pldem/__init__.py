@@ -12,9 +12,15 @@ The pipeline is visible and each step is one module::
 """
 
 from .bonds import PairTable, find_pairs
-from .calibration import Calibration, calibrate
+from .calibration import (
+    Calibration,
+    calibrate,
+    calibrate_fracture_energy,
+    fracture_properties,
+    lattice_elasticity,
+)
 from .constraints import DirichletSet
-from .equilibrium import EquilibriumSolver, NewtonOptions
+from .equilibrium import EquilibriumSolver, NewtonOptions, OpeningControl
 from .linear_solvers import make_linear_solver
 from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions, StepRecord
 from .model import Model, build_model
@@ -26,6 +32,10 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Calibration",
+    "OpeningControl",
+    "calibrate_fracture_energy",
+    "fracture_properties",
+    "lattice_elasticity",
     "DirichletSet",
     "EquilibriumSolver",
     "FractureOptions",

@@ -85,11 +85,13 @@ def pair_response(
     energy = np.zeros_like(r)
     b = np.flatnonzero(intact)
     if b.size:
-        sb, Rb = s[b], c.R[b]
-        F[b] = pl.lj_force(sb, Rb, law.K0, law.n)
+        # for an intact bond s - R is exactly the elongation: pass it so that force and
+        # energy keep full precision at the tiny strains of linear-elastic checks
+        sb, Rb, eb = s[b], c.R[b], e[b]
+        F[b] = pl.lj_force(sb, Rb, law.K0, law.n, eb)
         K[b] = (pl.lj_tangent_stiffness if clip else pl.lj_stiffness)(sb, Rb, law.K0, law.n)
-        # reference energy -D removed so that energy is zero at the stress-free state
-        energy[b] = pl.lj_energy(sb, Rb, law.K0, law.n) + pl.well_depth(law.K0, Rb, law.n)
+        # energy measured from the stress-free state (Phi + D)
+        energy[b] = pl.lj_energy_above_minimum(sb, Rb, law.K0, law.n, eb)
     in_contact = np.zeros_like(intact)
     if model.contact:
         q = np.flatnonzero(~intact)

@@ -195,6 +195,8 @@ class Calibration:
     arrangement: str
     spacing: float
     horizon: float
+    axis: int = 0
+    thickness: float = 1.0
 
     def as_dict(self) -> dict[str, float | int | str]:
         """Plain dict for printing and JSON/TOML output."""
@@ -273,6 +275,8 @@ def calibrate(
         arrangement=arrangement,
         spacing=float(spacing),
         horizon=float(horizon),
+        axis=int(axis),
+        thickness=float(thickness),
     )
 
 
@@ -468,7 +472,7 @@ def _unit_normal(dim: int, axis: int) -> Array:
 
 
 def fracture_properties(
-    cal: Calibration, thickness: float = 1.0, axis: int = 0
+    cal: Calibration, thickness: float | None = None, axis: int | None = None
 ) -> FractureProperties:
     """G_c, K_Ic and l_ch implied by a :class:`Calibration`.
 
@@ -476,13 +480,16 @@ def fracture_properties(
     ----------
     cal : Calibration
         From :func:`calibrate` or :func:`calibrate_fracture_energy`.
-    thickness : float
-        The thickness (mm) the calibration was made with (``K0`` is proportional to it).
-    axis : int
+    thickness : float, optional
+        The thickness (mm) the calibration was made with (``K0`` is proportional
+        to it); default ``cal.thickness``.
+    axis : int, optional
         Loading axis, as passed to :func:`calibrate`; the crack plane is normal
         to it.  It matters even for the isotropic triangular lattice: elasticity
-        is isotropic there, the bond count across a plane is not.
+        is isotropic there, the bond count across a plane is not.  Default ``cal.axis``.
     """
+    thickness = cal.thickness if thickness is None else thickness
+    axis = cal.axis if axis is None else axis
     offsets = neighbour_offsets(cal.arrangement, cal.spacing, cal.horizon)
     volume = site_volume(cal.arrangement, cal.spacing, thickness)
     ratio = fracture_energy_ratio(offsets, volume, cal.n, _unit_normal(offsets.shape[1], axis))

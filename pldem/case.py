@@ -787,9 +787,12 @@ def _region_indices(particles: Particles, region: str | tuple, spacing: float) -
             sel &= x[:, d] >= hi[d] - tol[d]
             named[d], corner[d] = True, hi[d]
     idx = np.flatnonzero(sel)
-    if named.all() and idx.size > 1:
-        # a corner is one particle: the one nearest the corner of the bounding box
-        idx = idx[[np.argmin(np.linalg.norm(x[idx] - corner, axis=1))]]
+    if named.all():
+        # a corner is one particle: the one nearest the corner of the bounding box.  On an
+        # fcc lattice the named faces may share no site (alternate layers are staggered):
+        # then the nearest particle of the whole cloud is the corner.
+        pool = idx if idx.size else np.arange(x.shape[0])
+        idx = pool[[np.argmin(np.linalg.norm(x[pool] - corner, axis=1))]]
     return idx
 
 

@@ -131,9 +131,24 @@ def segments_cross_polygon(p: Array, q: Array, vertices: ArrayLike) -> NDArray[n
     if k.size == 0:
         return hit
     t = dp[k] / (dp[k] - dq[k])
-    x = p[k] + t[:, None] * (q[k] - p[k])
-    hit[k] = inside_polygon((x - c) @ basis.T, (v - c) @ basis.T)
+    x = (p[k] + t[:, None] * (q[k] - p[k]) - c) @ basis.T  # crossing points, in-plane coords
+    corners = (v - c) @ basis.T
+    inside = inside_polygon(x, corners)
+    # On the polygon's edge counts as crossing, as touching a 2D crack does: the
+    # even-odd test alone is arbitrary exactly on the boundary.
+    tol = 1e-9 * float(np.abs(corners).max())
+    for a, b in zip(corners, np.roll(corners, -1, axis=0)):  # a few edges
+        inside |= _point_segment_distance(x, a, b) <= tol
+    hit[k] = inside
     return hit
+
+
+def _point_segment_distance(x: Array, a: Array, b: Array) -> Array:
+    """Distance (mm) from each point ``x`` [n, d] to the one segment ``a -> b``."""
+    d = b - a
+    dd = float(d @ d)
+    t = np.clip(((x - a) @ d) / (dd if dd > 0 else 1.0), 0.0, 1.0)
+    return np.linalg.norm(x - (a + t[:, None] * d), axis=1)
 
 
 # -- boxes and convex polyhedra (notches) -------------------------------------------

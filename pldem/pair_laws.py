@@ -46,18 +46,44 @@ def well_depth(K0: ArrayLike, R: ArrayLike, n: float) -> Array:
     return np.asarray(K0) * np.asarray(R) ** 2 / (2.0 * n * n)
 
 
-def lj_energy(s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float) -> Array:
+def _one_minus_q(s: Array, R: ArrayLike, n: float, stretch: ArrayLike | None) -> Array:
+    """``1 - (R/s)^n`` without cancellation near ``s = R``.
+
+    With ``stretch = s - R`` given exactly (the assembly knows it from the
+    elongation) it is ``-expm1(-n log1p(stretch / R))``: full relative precision
+    even at strains of 1e-10, where ``1 - q`` formed from ``q`` keeps none.
+    """
+    if stretch is None:
+        stretch = s - np.asarray(R)
+    return -np.expm1(-n * np.log1p(np.asarray(stretch) / np.asarray(R)))
+
+
+def lj_energy(
+    s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float, stretch: ArrayLike | None = None
+) -> Array:
     """Pair energy ``Phi(s)`` of Eq. 11 (N mm), shape ``[m]``; minimum ``-D`` at ``s = R``."""
-    s = np.asarray(s, dtype=float)
-    q = (np.asarray(R) / s) ** n
-    return well_depth(K0, R, n) * (q * q - 2.0 * q)
+    return lj_energy_above_minimum(s, R, K0, n, stretch) - well_depth(K0, R, n)
 
 
-def lj_force(s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float) -> Array:
-    """Scalar pair force ``F = dPhi/ds`` (N), positive in tension, shape ``[m]``."""
+def lj_energy_above_minimum(
+    s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float, stretch: ArrayLike | None = None
+) -> Array:
+    """``Phi(s) + D = D (1 - (R/s)^n)^2`` (N mm): the energy stored in the bond.
+
+    ``stretch = s - R`` (mm), when known exactly, removes all cancellation.
+    """
+    s = np.asarray(s, dtype=float)
+    w = _one_minus_q(s, R, n, stretch)
+    return well_depth(K0, R, n) * w * w
+
+
+def lj_force(
+    s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float, stretch: ArrayLike | None = None
+) -> Array:
+    """Scalar pair force ``F = dPhi/ds = (2nD/s) q (1 - q)`` (N), positive in tension, [m]."""
     s = np.asarray(s, dtype=float)
     q = (np.asarray(R) / s) ** n
-    return 2.0 * n * well_depth(K0, R, n) / s * (q - q * q)
+    return 2.0 * n * well_depth(K0, R, n) / s * q * _one_minus_q(s, R, n, stretch)
 
 
 def lj_stiffness(s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float) -> Array:

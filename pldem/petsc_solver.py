@@ -162,9 +162,12 @@ class PetscSolver(LinearSolver):
         self.prefix = f"pldem{next(_instances)}_"
         opts = PETSc.Options()
         extra = dict(options or {})
-        if self.direct and factor_solver == "mumps" and self.comm.getSize() > 1:
-            # MUMPS reports the inertia of a distributed factor only with ICNTL(13) = 1
-            extra.setdefault("mat_mumps_icntl_13", 1)
+        if pc_type == "cholesky" and factor_solver == "mumps":
+            # MUMPS reports the inertia only with null-pivot detection (ICNTL(24) = 1) and,
+            # for a distributed factor, with ScaLAPACK off for the root node (ICNTL(13) = 1)
+            extra.setdefault("mat_mumps_icntl_24", 1)
+            if self.comm.getSize() > 1:
+                extra.setdefault("mat_mumps_icntl_13", 1)
         for key, value in extra.items():
             key = str(key).lstrip("-")
             opts[self.prefix + key] = "" if value is None else str(value)
@@ -238,6 +241,10 @@ class PetscSolver(LinearSolver):
         reason = self.ksp.getConvergedReason()
         if reason in (R.DIVERGED_INDEFINITE_PC, R.DIVERGED_INDEFINITE_MAT):
             raise NotPositiveDefiniteError(f"PETSc {self.ksp_type}: indefinite (reason {reason})")
+        if not self.direct and reason >= 0 and b.dot(x) <= 0.0 and b.norm() > 0.0:
+            # PETSc's CG flags only a *change* of sign of the curvature; b.x = b.A^-1 b <= 0
+            # certifies that A is not positive definite (a negative definite A, for one)
+            raise NotPositiveDefiniteError(f"PETSc {self.ksp_type}: b.x <= 0 (not definite)")
         if reason < 0:
             raise LinearSolveError(
                 f"PETSc {self.describe()} did not converge (reason {reason}, {its} iterations)"
@@ -258,7 +265,8 @@ class PetscSolver(LinearSolver):
         )
         if not same:
             n = csr.shape[0]
-            self._mat = PETSc.Mat().createAIJ((n, n), csr=(indptr, indices, csr.data), comm=self.comm)
+            csr_arrays = (indptr, indices, csr.data)
+            self._mat = PETSc.Mat().createAIJ((n, n), csr=csr_arrays, comm=self.comm)
             self._mat.setOption(PETSc.Mat.Option.SYMMETRIC, True)
             self._pattern = (indptr, indices)
             self._x, self._b = self._mat.createVecs()

@@ -94,7 +94,8 @@ def test_coarse_variant_of_shipped_case_runs(path):
     )
     records = runner.run()
     assert len(records) == k, runner.stopped_reason
-    assert records[-1].reaction > 0  # pulled in tension
+    # the body resists the prescribed motion: pulled (tension) or pushed (the beams)
+    assert records[-1].reaction * records[-1].displacement > 0
 
 
 @pytest.mark.slow

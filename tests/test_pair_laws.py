@@ -59,3 +59,14 @@ def test_law_rejects_bad_parameters():
         pl.LennardJonesLaw(K0=-1.0)
     with pytest.raises(ValueError, match="critical_strain"):
         pl.LennardJonesLaw(K0=1.0, critical_strain=0.5)
+
+
+def test_force_and_energy_keep_precision_at_tiny_stretch():
+    K0, R, n = 1750.0, 2e-3, 2.0
+    for rel in (1e-6, 1e-9, 1e-12):
+        ds = rel * R
+        F = pl.lj_force(R + ds, R, K0, n, ds)
+        E = pl.lj_energy_above_minimum(R + ds, R, K0, n, ds)
+        # linear limit: F = K0 ds (1 - O(rel)), E = K0 ds^2 / 2
+        assert F == pytest.approx(K0 * ds, rel=5 * rel + 1e-12)
+        assert E == pytest.approx(0.5 * K0 * ds**2, rel=5 * rel + 1e-12)
