@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -114,6 +115,23 @@ class NewtonReport:
     clipped: int = 0
     negative_pivots: int = 0
     linear_iterations: int = 0
+
+
+class EquilibriumBackend(Protocol):
+    """What the load loop needs from an equilibrium solver.
+
+    :class:`EquilibriumSolver` (Newton) and
+    :class:`pldem.dynamics.RelaxationSolver` (dynamic relaxation) implement it.
+    ``linear_solver.reset()`` is called at every load target.
+    """
+
+    linear_solver: LinearSolver
+
+    def solve(self, state: State, load_factor: float) -> NewtonReport: ...
+
+    def solve_opening(
+        self, state: State, control: OpeningControl, opening: float
+    ) -> NewtonReport: ...
 
 
 class EquilibriumSolver:

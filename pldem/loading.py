@@ -27,7 +27,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_response
-from .equilibrium import EquilibriumSolver, NewtonOptions, NewtonReport, OpeningControl
+from .equilibrium import (
+    EquilibriumBackend,
+    EquilibriumSolver,
+    NewtonOptions,
+    NewtonReport,
+    OpeningControl,
+)
 from .fracture import bonds_to_break, find_fragments
 from .linear_solvers import LinearSolver
 from .model import Model
@@ -190,6 +196,9 @@ class LoadHistoryRunner:
         Start state (a checkpoint); default the undeformed state.
     removals : list of Removal, optional
         Removals before ``state`` (when resuming).
+    equilibrium : EquilibriumBackend, optional
+        The equilibrium solver; default Newton (:class:`EquilibriumSolver`), or
+        e.g. :class:`pldem.dynamics.RelaxationSolver` for dynamic relaxation.
     control : OpeningControl, optional
         Indirect displacement control: the targets are then openings (mm) of
         this control and the load factor is solved for (it may decrease: snap-back).
@@ -208,7 +217,7 @@ class LoadHistoryRunner:
         stepping: SteppingOptions | None = None,
         state: State | None = None,
         removals: list[Removal] | None = None,
-        equilibrium: EquilibriumSolver | None = None,
+        equilibrium: EquilibriumBackend | None = None,
         loaded: str | None = None,
         control: OpeningControl | None = None,
     ) -> None:
