@@ -203,6 +203,37 @@ class Calibration:
         return dict(self.__dict__)
 
 
+def _stiffness_fit(
+    youngs_modulus: float,
+    breaking: tuple[str, float],
+    arrangement: str,
+    spacing: float,
+    horizon: float,
+    thickness: float,
+    axis: int,
+) -> tuple[Array, float, float]:
+    """Validate the inputs and fit ``K0`` to ``E``: returns (offsets, site volume, K0)."""
+    for name, value in (
+        ("youngs_modulus", youngs_modulus),
+        breaking,
+        ("spacing", spacing),
+        ("horizon", horizon),
+        ("thickness", thickness),
+    ):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive number, got {value!r}")
+    offsets = neighbour_offsets(arrangement, spacing, horizon)
+    if offsets.shape[0] == 0:
+        raise ValueError(f"horizon {horizon!r} mean radii contains no neighbour")
+    volume = site_volume(arrangement, spacing, thickness)
+    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
+    if not np.isfinite(unit.youngs_modulus) or unit.youngs_modulus <= 0:
+        raise ValueError(
+            f"horizon {horizon!r} mean radii gives a lattice without stiffness; increase it"
+        )
+    return offsets, volume, youngs_modulus / unit.youngs_modulus
+
+
 def calibrate(
     youngs_modulus: float,
     tensile_strength: float,
@@ -234,25 +265,15 @@ def calibrate(
     axis : int
         Loading axis used for ``E`` and ``f_t`` (matters only for anisotropic lattices).
     """
-    for name, value in (
-        ("youngs_modulus", youngs_modulus),
+    offsets, volume, K0 = _stiffness_fit(
+        youngs_modulus,
         ("tensile_strength", tensile_strength),
-        ("spacing", spacing),
-        ("horizon", horizon),
-        ("thickness", thickness),
-    ):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a positive number, got {value!r}")
-    offsets = neighbour_offsets(arrangement, spacing, horizon)
-    if offsets.shape[0] == 0:
-        raise ValueError(f"horizon {horizon!r} mean radii contains no neighbour")
-    volume = site_volume(arrangement, spacing, thickness)
-    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
-    if not np.isfinite(unit.youngs_modulus) or unit.youngs_modulus <= 0:
-        raise ValueError(
-            f"horizon {horizon!r} mean radii gives a lattice without stiffness; increase it"
-        )
-    K0 = youngs_modulus / unit.youngs_modulus
+        arrangement,
+        spacing,
+        horizon,
+        thickness,
+        axis,
+    )
     ratio = uniaxial_strength_ratio(offsets, volume, n, axis)
     ec = tensile_strength / (K0 * ratio)
     if not ec < peak_ratio(n) - 1.0:
@@ -261,6 +282,7 @@ def calibrate(
             f"bonds would need a peak strain {ec:.3g}"
         )
     R_nn = spacing * ec / (peak_ratio(n) - 1.0)
+    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
     return Calibration(
         K0=float(K0),
         critical_strain=float(ec),
@@ -531,25 +553,15 @@ def calibrate_fracture_energy(
     arrangement, spacing, horizon, n, thickness, axis
         As in :func:`calibrate`.
     """
-    for name, value in (
-        ("youngs_modulus", youngs_modulus),
+    offsets, volume, K0 = _stiffness_fit(
+        youngs_modulus,
         ("fracture_energy", fracture_energy),
-        ("spacing", spacing),
-        ("horizon", horizon),
-        ("thickness", thickness),
-    ):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{name} must be a positive number, got {value!r}")
-    offsets = neighbour_offsets(arrangement, spacing, horizon)
-    if offsets.shape[0] == 0:
-        raise ValueError(f"horizon {horizon!r} mean radii contains no neighbour")
-    volume = site_volume(arrangement, spacing, thickness)
-    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
-    if not np.isfinite(unit.youngs_modulus) or unit.youngs_modulus <= 0:
-        raise ValueError(
-            f"horizon {horizon!r} mean radii gives a lattice without stiffness; increase it"
-        )
-    K0 = youngs_modulus / unit.youngs_modulus
+        arrangement,
+        spacing,
+        horizon,
+        thickness,
+        axis,
+    )
     g = fracture_energy_ratio(offsets, volume, n, _unit_normal(offsets.shape[1], axis))
     ec = float(np.sqrt(fracture_energy / (K0 * g)))
     if not ec < peak_ratio(n) - 1.0:

@@ -26,6 +26,8 @@ few cell blocks, or over chunks of points with growing candidate counts.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import tempfile
 from dataclasses import dataclass
@@ -180,11 +182,16 @@ def read_mesh(path: str | os.PathLike, dim: int) -> MeshBody:
     if p.suffix.lower() == ".geo":
         mesh = _mesh_geo(p, dim)
     else:
+        chatter = io.StringIO()
         try:
-            mesh = meshio.read(p)
-        except Exception as exc:  # meshio raises ReadError, KeyError, ValueError, ...
-            reason = " ".join(str(exc).split()) or type(exc).__name__
-            raise ValueError(f"meshio cannot read it ({reason})") from None
+            # meshio prints warnings and, for a file no reader accepts, an error and then
+            # sys.exit(1): keep both out of the caller's streams and process.
+            with contextlib.redirect_stdout(chatter), contextlib.redirect_stderr(chatter):
+                mesh = meshio.read(p)
+        except (Exception, SystemExit) as exc:  # ReadError, KeyError, ValueError, exit ...
+            reason = " ".join(str(exc).split()) if not isinstance(exc, SystemExit) else ""
+            reason = reason or " ".join(chatter.getvalue().split()) or type(exc).__name__
+            raise ValueError(f"meshio cannot read it ({reason[:200]})") from None
     points = np.asarray(mesh.points, dtype=float)
     if points.ndim != 2 or points.shape[1] < dim:
         raise ValueError(f"the mesh has {points.shape[-1]}D points, the model is {dim}D")
