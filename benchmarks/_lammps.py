@@ -104,9 +104,15 @@ def write_problem(
     model: Model,
     x_start: np.ndarray,
     intact: np.ndarray,
+    active: np.ndarray | None = None,
     npts: int = 200_000,
 ) -> dict:
-    """Write ``plate.data`` and ``bonds.table`` for positions ``x_start`` [n, dim]."""
+    """Write ``plate.data`` and ``bonds.table`` for positions ``x_start`` [n, dim].
+
+    Particles that pldem has frozen (``active`` False: free fragments, e.g. a site
+    lying on the pre-crack line, which loses every bond) are held fixed like the
+    prescribed ones, so that LAMMPS solves pldem's problem.
+    """
     os.makedirs(workdir, exist_ok=True)
     n, dim = x_start.shape
     pairs = model.pairs
@@ -129,6 +135,8 @@ def write_problem(
     atype = np.ones(n, dtype=int)
     pres_particles = np.unique(model.layout.prescribed // dim)
     atype[pres_particles] = 2
+    if active is not None:
+        atype[~np.asarray(active, bool)] = 2
     X = np.zeros((n, 3))
     X[:, :dim] = x_start
     lo = X.min(axis=0) - 5.0
@@ -175,6 +183,7 @@ def run_minimize(
     nprocs: int = 1,
     max_iter: int = 10_000_000,
     timeout: float = 900.0,
+    line: str = "quadratic",
 ) -> LammpsResult:
     """Run ``minimize 0 ftol max max`` with ``min_style style``; return timings and positions."""
     dim = info["dim"]
@@ -204,7 +213,7 @@ def run_minimize(
         "thermo 10000",
         f"timestep {timestep:.6g}",
         f"min_style {style}",
-        f"min_modify dmax {dmax:.6g}" + (" line quadratic" if style == "cg" else ""),
+        f"min_modify dmax {dmax:.6g}" + (f" line {line}" if style == "cg" else ""),
         f"minimize 0.0 {ftol:.10g} {max_iter} {max_iter}",
         "write_dump all custom final.dump id x y z modify sort id format float %.17g",
     ]

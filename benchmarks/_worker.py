@@ -12,6 +12,7 @@ import argparse
 import json
 import os
 import resource
+import subprocess
 import sys
 import tempfile
 import time
@@ -92,7 +93,7 @@ def timed_solve(eq: EquilibriumSolver, state, lam: float) -> dict:
 def displacement_difference(model, x_other, state) -> float:
     """max |x_other - x_pldem| / max |u_pldem| over the free DOFs."""
     x = model.particles.positions + state.u
-    free = model.layout.free
+    free = model.layout.free[np.repeat(state.active, model.dim)[model.layout.free]]
     d = (x_other - x).reshape(-1)[free]
     return float(np.max(np.abs(d)) / np.max(np.abs(state.u.reshape(-1)[free])))
 
@@ -283,20 +284,31 @@ def lammps_case(model, start, lam, ref, ftol, style, args) -> dict:
     rows = stiffness_row_sums(model, ref.u, ref.intact)
     dt_crit = 2.0 / np.sqrt(rows.max())
     with tempfile.TemporaryDirectory(prefix="pldem_lmp_") as wd:
-        info = _lammps.write_problem(wd, model, x0, start.intact)
-        try:
-            res = _lammps.run_minimize(
-                wd,
-                info,
-                style,
-                ftol=ftol,
-                dmax=0.2 * R,
-                timestep=0.25 * dt_crit,
-                nprocs=args.lammps_np,
-                timeout=args.peer_timeout,
-            )
-        except Exception as exc:  # noqa: BLE001
-            return {"error": repr(exc)[-600:]}
+        info = _lammps.write_problem(wd, model, x0, start.intact, start.active)
+        # CG's default quadratic line search can stop early ("linesearch alpha is zero")
+        # where the contact law has its kink; then try LAMMPS's other line searches and
+        # keep every attempt's time (the total is what it cost to reach the tolerance)
+        attempts = []
+        for line in ("quadratic", "backtrack", "forcezero") if style == "cg" else ("-",):
+            try:
+                res = _lammps.run_minimize(
+                    wd,
+                    info,
+                    style,
+                    ftol=ftol,
+                    dmax=0.2 * R,
+                    timestep=0.25 * dt_crit,
+                    nprocs=args.lammps_np,
+                    timeout=args.peer_timeout,
+                    line=line,
+                )
+            except subprocess.TimeoutExpired:
+                return {"skipped": f"> {args.peer_timeout:.0f} s (stopped at the time limit)"}
+            except Exception as exc:  # noqa: BLE001
+                return {"error": repr(exc)[-600:]}
+            attempts.append((line, res.loop_time, res.stop, res.fnorm_final))
+            if res.fnorm_final <= ftol * (1 + 1e-12):
+                break
     diff = displacement_difference(model, res.positions, ref)
     # residual of LAMMPS's final positions evaluated by pldem's own force law
     st = start.copy()
@@ -304,6 +316,9 @@ def lammps_case(model, start, lam, ref, ftol, style, args) -> dict:
     rn, sc = residual_scale(model, st)
     _ = law
     return {
+        "line_search": attempts[-1][0],
+        "attempts": [list(a) for a in attempts],
+        "loop_time_all_attempts": float(sum(a[1] for a in attempts)),
         "loop_time": res.loop_time,
         "wall_time": res.wall_time,
         "iterations": res.iterations,

@@ -66,6 +66,8 @@ def run_size(kind: str, size: float, args, skip_peers: list[str], skip_solvers: 
         args.peers,
         "--lammps-np",
         str(args.lammps_np),
+        "--peer-timeout",
+        str(args.peer_limit),
         "--dr-budget",
         str(args.dr_budget),
         "--out",
@@ -95,6 +97,8 @@ def peer_times(res: dict) -> dict[str, float]:
         ts = [v.get("loop_time") for k, v in lmp.items() if k.endswith(key) and "loop_time" in v]
         if ts:
             out[f"lammps_{key}"] = sum(ts)
+        if any("time limit" in str(v.get("skipped", "")) for k, v in lmp.items() if k.endswith(key)):
+            out[f"lammps_{key}"] = float("inf")
     dr = res.get("peers", {}).get("dr", {})
     ts = [v["time"] for v in dr.values() if "time" in v]
     if ts:
@@ -191,7 +195,13 @@ def size_table(res: dict, dgemm: float) -> str:
             out.append(
                 f"| {label} | LAMMPS minimize {style} ({r['nprocs']} proc) | {r['loop_time']:.3g} "
                 f"(**{ratio:.1f}x** pldem) | {r['iterations']} ({r['force_evaluations']} force evals) | | "
-                f"{r['max_rel_displacement_diff']:.1e} | stop: {r['stop']}; |f| {r['fnorm_final']:.2e} <= ftol "
+                f"{r['max_rel_displacement_diff']:.1e} | line search {r.get('line_search', '-')}"
+                + (
+                    f" (after {len(r['attempts']) - 1} failed: {r['loop_time_all_attempts']:.3g} s in all)"
+                    if len(r.get("attempts", [])) > 1
+                    else ""
+                )
+                + f"; stop: {r['stop']}; |f| {r['fnorm_final']:.2e} <= ftol "
                 f"{r['ftol']:.2e}: {r['converged']}; pldem residual at LAMMPS x {r['pldem_residual_at_lammps_x']:.1e} |"
             )
         dr = res.get("peers", {}).get("dr", {}).get(prob)
@@ -210,6 +220,59 @@ def size_table(res: dict, dgemm: float) -> str:
     return "\n".join(out)
 
 
+def summary(results: list[dict], dgemm: float) -> str:
+    """Ratios per size and the targets of the issue, from the measured numbers."""
+    out = [
+        "## Summary\n",
+        "| size | pldem step (cholmod) | 1 factorisation | step / factorisation | outside solver / solver "
+        "| factor GFLOP/s (dgemm) | LAMMPS CG / pldem (step, re-eq) | DR / pldem (step, re-eq) | peak RSS |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for res in results:
+        if "particles" not in res or "step" not in res:
+            continue
+        main = next(iter(res["step"]))
+        st, rq = res["step"].get(main, {}), res.get("reeq", {}).get(main, {})
+        c = res.get("components", {})
+        fac = c.get("cholmod_factor")
+        lmp = res.get("peers", {}).get("lammps", {})
+        dr = res.get("peers", {}).get("dr", {})
+
+        def ratio(peer, base, key):
+            if peer is None:
+                return "-"
+            if key not in peer:
+                return str(peer.get("skipped", peer.get("error", "-")))[:40]
+            conv = peer.get("converged", True)
+            return f"{peer[key] / base:.1f}x" + ("" if conv else " (not conv., lower bound)")
+
+        lr = ", ".join(
+            ratio(lmp.get(f"{p}_cg"), b.get("time", float("nan")), "loop_time")
+            for p, b in (("step", st), ("reeq", rq))
+        )
+        dr_r = ", ".join(ratio(dr.get(p), b.get("time", float("nan")), "time") for p, b in (("step", st), ("reeq", rq)))
+        outside = (
+            f"{100 * (st['outside_time'] + rq.get('outside_time', 0)) / (st['linear_time'] + rq.get('linear_time', 0)):.0f}%"
+            if "outside_time" in st
+            else "-"
+        )
+        out.append(
+            f"| {res['particles']:,} ({main}) | {fmt(st.get('time'))} s, {st.get('iterations', '-')} its | "
+            f"{fmt(fac)} s | {fmt(st.get('time', float('nan')) / fac if fac else None, '.1f')}x | {outside} | "
+            f"{fmt(c.get('factor_gflops'))} ({dgemm:.0f}) | {lr} | {dr_r} | {fmt(res.get('rss_peak_mib'), '.0f')} MiB |"
+        )
+    out.append("")
+    return "\n".join(out)
+
+
+def write_markdown(path, results, dgemm, header):
+    with open(path, "w") as fh:
+        fh.write("# pldem benchmark results\n\n" + header + "\n\n")
+        fh.write(summary(results, dgemm) + "\n")
+        for res in results:
+            fh.write(size_table(res, dgemm) + "\n")
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", default="2.5e3,4e4,1.6e5", help="plate sizes (particles), comma separated")
@@ -223,11 +286,18 @@ def main(argv=None) -> int:
         "--fire-max", type=float, default=1e4, help="run LAMMPS FIRE only up to this many particles"
     )
     p.add_argument("--lammps-np", type=int, default=1)
-    p.add_argument("--dr-budget", type=float, default=120.0, help="time cap per DR solve (s)")
+    p.add_argument("--dr-budget", type=float, default=60.0, help="time cap per DR solve (s)")
     p.add_argument("--out", default=os.path.join(HERE, "results.md"))
     p.add_argument("--json", default=None, help="also write the raw results here")
     p.add_argument("--verbose", action="store_true", help="show the workers' progress on stderr")
+    p.add_argument("--from-json", default=None, help="only re-render --out from a saved --json file")
     args = p.parse_args(argv)
+    if args.from_json:
+        with open(args.from_json) as fh:
+            saved = json.load(fh)
+        write_markdown(args.out, saved["results"], saved["dgemm_gflops"], saved.get("header", ""))
+        print(summary(saved["results"], saved["dgemm_gflops"]))
+        return 0
 
     t_start = time.perf_counter()
     dgemm = dgemm_gflops()
@@ -258,22 +328,20 @@ def main(argv=None) -> int:
         table = size_table(res, dgemm)
         print(table, flush=True)
     total = time.perf_counter() - t_start
-    with open(args.out, "w") as fh:
-        fh.write("# pldem benchmark results\n\n")
-        fh.write(
-            f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers {args.peers}`"
-            f" on {platform.node()} ({os.cpu_count()} cores, Python {platform.python_version()}), "
-            f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, total {total:.0f} s. "
-            f"Load average at the end: {os.getloadavg()[0]:.2f}.\n\n"
-            f"Dense dgemm (numpy 4000x4000): **{dgemm:.1f} GFLOP/s**. Residual tolerance everywhere: "
-            "|r_free| <= 1e-8 max(|reactions|, F_ref) (LAMMPS: ftol = that number, 2-norm of the "
-            "global force vector). Times are wall-clock seconds; LAMMPS's is its own minimisation loop time.\n\n"
-        )
-        for res in results:
-            fh.write(size_table(res, dgemm) + "\n")
+    header = (
+        f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers {args.peers}`"
+        f" on {platform.node()} ({os.cpu_count()} cores, Python {platform.python_version()}), "
+        f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, total {total:.0f} s. "
+        f"Load average at the end: {os.getloadavg()[0]:.2f}.\n\n"
+        f"Dense dgemm (numpy 4000x4000): **{dgemm:.1f} GFLOP/s**. Residual tolerance everywhere: "
+        "|r_free| <= 1e-8 max(|reactions|, F_ref) (LAMMPS: ftol = that number, 2-norm of the "
+        "global force vector). Times are wall-clock seconds; LAMMPS's is its own minimisation loop time."
+    )
+    write_markdown(args.out, results, dgemm, header)
+    print(summary(results, dgemm))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"dgemm_gflops": dgemm, "results": results}, fh, indent=1, default=float)
+            json.dump({"dgemm_gflops": dgemm, "header": header, "results": results}, fh, indent=1, default=float)
     print(f"wrote {args.out} (total {total:.0f} s)")
     return 0
 

@@ -788,7 +788,7 @@ SCHEMA = Table(
                 },
                 rule=_particles_rule,
             ),
-            REQUIRED,
+            {},  # may be omitted only with mesh cells; otherwise spacing/count is required
             "",
             "the lattice",
         ),

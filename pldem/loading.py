@@ -158,8 +158,8 @@ def _merge(diag: dict, rep: NewtonReport) -> None:
     """Accumulate a Newton report's counters into a step's diagnostics."""
     diag["newton_iterations"] = diag.get("newton_iterations", 0) + rep.iterations
     diag["linear_iterations"] = diag.get("linear_iterations", 0) + rep.linear_iterations
-    diag["not_positive_definite"] = diag.get("not_positive_definite", 0) + rep.clipped + (
-        rep.shifts > 0
+    diag["not_positive_definite"] = (
+        diag.get("not_positive_definite", 0) + rep.clipped + (rep.shifts > 0)
     )
     diag["negative_pivots"] = max(diag.get("negative_pivots", 0), rep.negative_pivots)
 
@@ -412,8 +412,11 @@ class LoadHistoryRunner:
                 if side == 1:
                     lo_q = 1.0 - (1.0 - lo_q) / 2
                 side = 1
-        log.info("event not located within %d corrections; accepting q = %.6g",
-                 self.stepping.max_event_iterations, self.max_stretch_ratio(best.state))
+        log.info(
+            "event not located within %d corrections; accepting q = %.6g",
+            self.stepping.max_event_iterations,
+            self.max_stretch_ratio(best.state),
+        )
         return best
 
     def steps(

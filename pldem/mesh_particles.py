@@ -30,6 +30,7 @@ import contextlib
 import io
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -363,20 +364,42 @@ def inside_simplices(points: Array, corners: Array) -> NDArray[np.bool_]:
     return result
 
 
-def inside_mesh(points: Array, mesh: MeshBody) -> NDArray[np.bool_]:
-    """Whether points [n, dim] lie inside the mesh's body.
+def _closed(test: Callable[[Array], NDArray[np.bool_]], points: Array, size: float):
+    """``test`` made inclusive of its boundary: also true where a diagonal nudge of
+    1e-9 ``size`` (each coordinate by +-eps: 2^dim of them) is inside.
 
-    With volume cells: inside any cell (:func:`inside_simplices`).  Without:
-    the boundary cells must close the body; 2D uses the even-odd rule over its
-    line cells, 3D ray casting over its triangles/quads.
+    The even-odd and ray-casting rules are arbitrary for a point exactly on the
+    boundary, and lattice sites on a body's boundary are common (a lattice laid
+    from the corner of a box-shaped mesh); such sites belong to the body, as the
+    sites on a rectangle's edges do.
+    """
+    inside = test(points)
+    eps = 1e-9 * size
+    dim = points.shape[1]
+    # Diagonal nudges leave every face, edge and corner the point may sit on, so one of
+    # them lands inside whenever the point is on the boundary.
+    signs = np.array(np.meshgrid(*([[-1.0, 1.0]] * dim), indexing="ij")).reshape(dim, -1).T
+    for sign in signs:
+        inside |= test(points + eps * sign)
+    return inside
+
+
+def inside_mesh(points: Array, mesh: MeshBody) -> NDArray[np.bool_]:
+    """Whether points [n, dim] lie inside the mesh's body, boundary included.
+
+    With volume cells: inside any (closed) cell (:func:`inside_simplices`).
+    Without: the boundary cells must close the body; 2D uses the even-odd rule
+    over its line cells, 3D ray casting over its triangles/quads.
     """
     if mesh.volume_cells:
         corners, _ = simplices(mesh.points, mesh.volume_cells)
         return inside_simplices(points, corners)
     corners, _ = simplices(mesh.points, mesh.boundary_cells)
+    size = float(np.ptp(mesh.points, axis=0).max())
     if mesh.dim == 2:
-        return inside_segments(points, corners[:, 0], corners[:, 1])
-    return inside_surface(points, corners)
+        a, b = corners[:, 0], corners[:, 1]
+        return _closed(lambda x: inside_segments(x, a, b), points, size)
+    return _closed(lambda x: inside_surface(x, corners), points, size)
 
 
 def fill_mesh(
@@ -391,12 +414,18 @@ def fill_mesh(
 def fill_polygon(
     rings: list[ArrayLike], arrangement: str, spacing: float, thickness: float = 1.0
 ) -> Particles:
-    """Lattice sites inside a 2D polygon with holes (even-odd rule over ``rings``, mm)."""
+    """Lattice sites inside a 2D polygon with holes (even-odd rule over ``rings``, mm).
+
+    Sites on the outline belong to the body (as on a rectangle's edges), and so
+    do sites on a hole's boundary (as a notch removes only what is strictly inside).
+    """
     pts = np.concatenate([np.asarray(r, dtype=float) for r in rings])
     lattice = lattice_box(
         arrangement, tuple(pts.min(axis=0)), tuple(pts.max(axis=0)), spacing, thickness
     )
-    return lattice.subset(inside_rings(lattice.positions, rings))
+    size = float(np.ptp(pts, axis=0).max())
+    inside = _closed(lambda x: inside_rings(x, rings), lattice.positions, size)
+    return lattice.subset(inside)
 
 
 def mean_nearest_distance(positions: Array) -> float:

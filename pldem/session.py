@@ -251,7 +251,10 @@ class RunSession:
 
     # -- bookkeeping ----------------------------------------------------------
     def next_target(self, load_factor: float) -> int:
-        """Number of targets reached at ``load_factor`` (the runner's 1e-15 tolerance)."""
+        """Number of targets reached at ``load_factor`` (the runner's 1e-15 tolerance).
+
+        Under opening control the targets, and the value passed, are openings.
+        """
         return int(np.searchsorted(self.targets, load_factor + 1e-15, side="right"))
 
     def at_boundary(self, load_factor: float) -> bool:
@@ -261,7 +264,7 @@ class RunSession:
 
     def mark(self, state: State) -> None:
         """Remember ``state`` as the resume point if it sits at a target boundary."""
-        if self.at_boundary(state.load_factor):
+        if self.at_boundary(self.runner.progress(state)):
             st = state.copy()
             st.extra = {"released": float(state.extra.get("released", 0.0))}
             self.resume_point = ResumePoint(
@@ -269,7 +272,7 @@ class RunSession:
                 len(self.rows),
                 len(self.runner.removals),
                 len(self.vtu),
-                self.next_target(state.load_factor),
+                self.next_target(self.runner.progress(state)),
             )
 
     def checkpoint(self, status: str, reason: str = "") -> Checkpoint:
@@ -388,6 +391,7 @@ class RunSession:
             equilibrium=eq,
             state=ck.state if ck else None,
             removals=ck.removals if ck else None,
+            control=getattr(s, "control", None),
         )
         runner.loaded = self.loaded_set(runner)
         return runner
@@ -499,7 +503,7 @@ class RunSession:
                     progress.step(
                         st.step,
                         st.load_factor,
-                        self.next_target(st.load_factor),
+                        self.next_target(self.runner.progress(st)),
                         rec.newton_iterations,
                         rec.broken_bonds,
                         rec.reaction,

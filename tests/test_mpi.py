@@ -176,9 +176,10 @@ def test_decomposition_reproduces_the_global_force_and_tangent():
     model, _, _ = tension_plate(width=14.0, height=20.0, cracks=crack, rollers=False)
     rng = np.random.default_rng(1)
     st = initial_state(model)
-    u = 1e-3 * rng.standard_normal(st.u.shape)
+    u = 1e-5 * rng.standard_normal(st.u.shape)  # strains ~1e-5: every pair law finite
     resp = pair_response(model, u, st.intact)
     f = internal_force(model, resp)
+    assert np.all(np.isfinite(f))
     A = TangentPattern(model).assemble(pair_blocks(resp)).tocsr()
     owner = recursive_bisection(model.particles.positions, 3)
     index, counts = petsc_numbering(model, owner)

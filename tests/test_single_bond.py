@@ -49,7 +49,8 @@ def test_chain_peaks_at_fmax_and_breaks_past_sd(n_particles):
     broke = next(i for i, h in enumerate(hist) if h.broken_bonds)
     strain_at_break = hist[broke].displacement / (n_particles - 1)
     strain_before = hist[broke - 1].displacement / (n_particles - 1)
-    assert strain_before <= s_peak - R + 1e-12 < strain_at_break + 1e-12
+    e_d = s_peak - R  # breaking strain; a step landing exactly on it may go either way
+    assert strain_before <= e_d * (1 + 1e-9) and strain_at_break >= e_d * (1 - 1e-9)
     assert hist[-1].reaction == pytest.approx(0.0, abs=1e-12)
     # a uniform chain's links tie, so the batch takes them together; nothing breaks later
     assert hist[-1].broken_bonds == hist[broke].broken_bonds >= 1

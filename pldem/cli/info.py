@@ -107,22 +107,28 @@ def _table(title: str) -> Table:
 def _region(region: str | tuple) -> str:
     if isinstance(region, str):
         return region
-    return "box x in [{:g}, {:g}], y in [{:g}, {:g}]".format(*region)
+    # (xmin, xmax, ymin, ymax[, zmin, zmax]): 2D or 3D boxes
+    return "box " + ", ".join(
+        f"{a} in [{region[2 * k]:g}, {region[2 * k + 1]:g}]"
+        for k, a in enumerate("xyz"[: len(region) // 2])
+    )
 
 
 def describe(case: Case, setup: Setup, console: Console) -> None:
     """Print the tables of ``pldem info`` for a built case."""
     model, cal = setup.model, setup.calibration
     parts, pairs = model.particles, model.pairs
-    axis = "xy"[setup.loaded_component]
+    axis = "xyz"[setup.loaded_component]
 
     t = _table(f"Case: {escape(case.title or case.source)}")
     t.add_row("source", escape(case.source))
     t.add_row("units", escape(", ".join(f"{k} {v}" for k, v in case.data["units"].items())))
     g = case.geometry
-    t.add_row(
-        "body", escape(f"{g.size[0]:g} x {g.size[1]:g} {case.data['units']['length']} rectangle")
+    shape = (
+        "mesh" if g.mesh_path else "outline" if g.outline else "rectangle" if g.dim == 2 else "box"
     )
+    size = " x ".join(f"{v:g}" for v in g.size)
+    t.add_row("body", escape(f"{size} {case.data['units']['length']} {shape}"))
     t.add_row("cracks / holes / notches", f"{len(g.cracks)} / {len(g.holes)} / {len(g.notches)}")
     console.print(t)
     console.print()
@@ -148,7 +154,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     for col in ("name", "region", "particles", "prescribed (mm at full load)"):
         t.add_column(col)
     for s, sup in zip(model.constraints, case.supports):
-        comps = ", ".join(f"{'xy'[c]} = {v:g}" for c, v in zip(s.components, s.values))
+        comps = ", ".join(f"{'xyz'[c]} = {v:g}" for c, v in zip(s.components, s.values))
         t.add_row(escape(s.name), escape(_region(sup.region)), str(s.indices.size), comps)
     console.print(t)
     console.print()

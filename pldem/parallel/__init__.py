@@ -14,3 +14,22 @@ The reference model is built on every rank from the case (deterministically);
 pair evaluation, assembly and the linear solve are distributed.  Importing this
 package does not import PETSc.
 """
+
+from __future__ import annotations
+
+import os
+
+_SIZE_VARIABLES = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS")
+
+
+def launched_ranks() -> int:
+    """Number of MPI ranks this process was started with by ``mpirun`` (1 otherwise).
+
+    Read from the launcher's environment (Open MPI, MPICH/Hydra, PMIx), so that
+    ``pldem run`` can choose the distributed runner without importing MPI.
+    """
+    for name in _SIZE_VARIABLES:
+        value = os.environ.get(name, "")
+        if value.isdigit():
+            return int(value)
+    return 1

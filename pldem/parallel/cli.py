@@ -43,6 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="wipe an existing output directory")
     p.add_argument("-q", "--quiet", action="store_true", help="no summary line")
     p.add_argument("--partition", choices=METHODS, default="auto", help="partition method")
+    p.add_argument("--resume", action="store_true", help=argparse.SUPPRESS)
     return p
 
 
@@ -58,12 +59,18 @@ def run(argv: Sequence[str] | None = None) -> int:
     PETSc = import_petsc()
     comm = PETSc.COMM_WORLD
     rank = comm.getRank()
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else EXIT_USAGE
+    if args.resume:
+        if rank == 0:
+            print("pldem: error: --resume is not supported by distributed runs", file=sys.stderr)
+        return EXIT_USAGE
 
     from ..case import CaseError, build_setup, default_case_text, load_case, parse_case
     from ..session import RunError, prepare
 
-    args.resume = False  # the distributed run writes no checkpoint
     error = ""
     setup = case = outdir = None
     try:

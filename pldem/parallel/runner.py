@@ -78,8 +78,8 @@ def _merge(diag: dict, rep: NewtonReport) -> None:
     """Accumulate a Newton report's counters into a step's diagnostics (as the serial loop)."""
     diag["newton_iterations"] = diag.get("newton_iterations", 0) + rep.iterations
     diag["linear_iterations"] = diag.get("linear_iterations", 0) + rep.linear_iterations
-    diag["not_positive_definite"] = diag.get("not_positive_definite", 0) + rep.clipped + (
-        rep.shifts > 0
+    diag["not_positive_definite"] = (
+        diag.get("not_positive_definite", 0) + rep.clipped + (rep.shifts > 0)
     )
     diag["negative_pivots"] = max(diag.get("negative_pivots", 0), rep.negative_pivots)
 
@@ -245,7 +245,10 @@ class DistributedRunner:
     ) -> tuple[NewtonReport, DistributedState]:
         rep = self.equilibrium.solve(state.local, target)
         new = DistributedState(
-            rep.state, state.intact.copy(), state.fragment.copy(), state.active.copy(),
+            rep.state,
+            state.intact.copy(),
+            state.fragment.copy(),
+            state.active.copy(),
             state.released,
         )
         return rep, new
