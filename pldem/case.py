@@ -46,6 +46,7 @@ from .bonds import PairTable, find_pairs
 from .calibration import (
     Calibration,
     calibrate,
+    calibrate_fracture_energy,
     elasticity_tensor,
     neighbour_offsets,
     site_volume,
@@ -53,7 +54,7 @@ from .calibration import (
 )
 from .case_schema import COMPONENTS, CaseError, validate
 from .constraints import DirichletSet
-from .equilibrium import NewtonOptions
+from .equilibrium import NewtonOptions, OpeningControl
 from .geometry import (
     box_halfspaces,
     convex_halfspaces,
@@ -104,13 +105,15 @@ DEFAULT_CASE = "cracked_plate.toml"
 # -- typed sections ------------------------------------------------------------
 @dataclass(frozen=True)
 class Material:
-    """``[material]``: Young's modulus ``E`` (MPa), ``tensile_strength`` (MPa),
-    ``thickness`` (mm) and the informational ``poisson`` ratio (or None)."""
+    """``[material]``: Young's modulus ``E`` (MPa), ``tensile_strength`` (MPa) or
+    ``fracture_energy`` (N/mm; the other is None), ``thickness`` (mm) and the
+    informational ``poisson`` ratio (or None)."""
 
     E: float
-    tensile_strength: float
+    tensile_strength: float | None
     thickness: float
     poisson: float | None
+    fracture_energy: float | None = None
 
 
 @dataclass(frozen=True)
@@ -235,12 +238,26 @@ class Support:
 
 
 @dataclass(frozen=True)
+class OpeningSpec:
+    """``[loading.control]``: points ``a``, ``b`` (mm), ``direction``, final ``opening`` (mm)."""
+
+    a: tuple[float, ...]
+    b: tuple[float, ...]
+    direction: tuple[float, ...]
+    opening: float
+
+
+@dataclass(frozen=True)
 class Loading:
-    """``[loading]``: target ``load_factors`` in (0, 1], ``max_cutbacks``, ``loaded_set``."""
+    """``[loading]``: target ``load_factors`` in (0, 1], ``max_cutbacks``, ``loaded_set``,
+    stepping ``mode`` and ``event_tolerance``, optional opening ``control``."""
 
     load_factors: tuple[float, ...]
     max_cutbacks: int
     loaded_set: str | None
+    mode: str = "fixed"
+    event_tolerance: float = 1e-3
+    control: OpeningSpec | None = None
 
 
 @dataclass(frozen=True)
@@ -322,6 +339,9 @@ class Setup:
         Support set whose displacement/reaction is "the" load.
     loaded_component : int
         Its loading axis (0 = x, 1 = y); the calibration axis.
+    control : OpeningControl or None
+        Opening control (``[loading.control]``): then ``load_factors`` holds the
+        target openings (mm) and the runner solves for the load factor.
     """
 
     model: Model
@@ -334,6 +354,7 @@ class Setup:
     output: OutputOptions
     loaded_set: str
     loaded_component: int = 0
+    control: OpeningControl | None = None
 
 
 # -- parsing -------------------------------------------------------------------
@@ -529,7 +550,13 @@ def _sections(data: dict, text: str, source: str) -> Case:
         )
 
     m = data["material"]
-    material = Material(m["E"], m["tensile_strength"], m["thickness"], m.get("poisson"))
+    material = Material(
+        m["E"],
+        m.get("tensile_strength"),
+        m["thickness"],
+        m.get("poisson"),
+        m.get("fracture_energy"),
+    )
     pot = data["potential"]
     potential = Potential(pot["n"], pot["horizon"], pot["contact"], pot["contact_exponent"])
 
@@ -555,7 +582,29 @@ def _sections(data: dict, text: str, source: str) -> Case:
         factors = tuple(lo["load_factors"])
     else:
         factors = tuple(float(x) for x in np.linspace(0.0, 1.0, lo["steps"] + 1)[1:])
-    loading = Loading(factors, lo["max_cutbacks"], lo.get("loaded_set"))
+    control = None
+    if "control" in lo:
+        c = lo["control"]
+        for name in ("a", "b", "direction"):
+            if len(c[name]) != dim:
+                raise CaseError(
+                    f"needs {dim} coordinates (geometry.dim = {dim})",
+                    f"loading.control.{name}",
+                    c[name],
+                )
+        if not np.linalg.norm(c["direction"]) > 0:
+            raise CaseError(
+                "must not be the zero vector", "loading.control.direction", c["direction"]
+            )
+        control = OpeningSpec(tuple(c["a"]), tuple(c["b"]), tuple(c["direction"]), c["opening"])
+    loading = Loading(
+        factors,
+        lo["max_cutbacks"],
+        lo.get("loaded_set"),
+        lo["mode"],
+        lo["event_tolerance"],
+        control,
+    )
     if loading.loaded_set is not None:
         chosen = next(s for s in supports if s.name == loading.loaded_set)
         if chosen.max_value == 0.0:
@@ -857,6 +906,7 @@ def _calibration_key(message: str) -> str:
     for word, key in (
         ("youngs_modulus", "material.E"),
         ("tensile_strength", "material.tensile_strength"),
+        ("fracture_energy", "material.fracture_energy"),
         ("thickness", "material.thickness"),
         ("spacing", "particles.spacing"),
         ("horizon", "potential.horizon"),
@@ -912,22 +962,35 @@ def _build_setup(case: Case) -> Setup:
     _check_lattice_stable(case)
     mat, pot, ps = case.material, case.potential, case.particles
     try:
-        cal = calibrate(
-            mat.E,
-            mat.tensile_strength,
-            ps.arrangement,
-            ps.spacing,
-            pot.horizon,
-            pot.n,
-            mat.thickness,
-            axis,
-        )
+        if mat.fracture_energy is not None:
+            cal = calibrate_fracture_energy(
+                mat.E,
+                mat.fracture_energy,
+                ps.arrangement,
+                ps.spacing,
+                pot.horizon,
+                pot.n,
+                mat.thickness,
+                axis,
+            )
+        else:
+            cal = calibrate(
+                mat.E,
+                mat.tensile_strength,
+                ps.arrangement,
+                ps.spacing,
+                pot.horizon,
+                pot.n,
+                mat.thickness,
+                axis,
+            )
         law = LennardJonesLaw(cal.K0, pot.n, cal.critical_strain, pot.contact_exponent)
     except (ValueError, ArithmeticError) as exc:
         key = _calibration_key(str(exc))
         value = {
             "material.E": mat.E,
             "material.tensile_strength": mat.tensile_strength,
+            "material.fracture_energy": mat.fracture_energy,
             "material.thickness": mat.thickness,
             "particles.spacing": ps.spacing,
             "potential.horizon": pot.horizon,
@@ -938,15 +1001,36 @@ def _build_setup(case: Case) -> Setup:
     model = _core("supports", build_model, particles, pairs, law, constraints, pot.contact)
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)
+    lo = case.loading
+    targets = np.asarray(lo.load_factors, dtype=float)
+    control = None
+    if lo.control is not None:
+        control = _opening_control(lo.control, particles)
+        targets = targets * lo.control.opening  # the steps are fractions of the final opening
     return Setup(
         model=model,
         calibration=cal,
-        load_factors=np.asarray(case.loading.load_factors, dtype=float),
+        load_factors=targets,
         linear_solver=case.solver.linear,
         newton=case.solver.newton,
         fracture=case.fracture,
-        stepping=_core("loading", SteppingOptions, case.loading.max_cutbacks),
+        stepping=_core("loading", SteppingOptions, lo.max_cutbacks, lo.mode, lo.event_tolerance),
         output=case.output,
         loaded_set=loaded_name,
         loaded_component=axis,
+        control=control,
     )
+
+
+def _opening_control(spec: OpeningSpec, particles: Particles) -> OpeningControl:
+    """The opening between the particles nearest to ``spec.a`` and ``spec.b``."""
+    x = particles.positions
+    a = int(np.argmin(np.linalg.norm(x - np.asarray(spec.a), axis=1)))
+    b = int(np.argmin(np.linalg.norm(x - np.asarray(spec.b), axis=1)))
+    if a == b:
+        raise CaseError(
+            "selects the same particle as loading.control.a; the opening needs two",
+            "loading.control.b",
+            list(spec.b),
+        )
+    return OpeningControl(a, b, tuple(float(v) for v in spec.direction))

@@ -29,7 +29,7 @@ from typing import Any
 from .equilibrium import NewtonOptions
 from .geometry import polygon_plane
 from .linear_solvers import SOLVERS
-from .loading import FractureOptions, SteppingOptions
+from .loading import STEPPING_MODES, FractureOptions, SteppingOptions
 
 # defaults come from the option dataclasses themselves, so the two cannot drift apart
 _NEWTON = NewtonOptions()
@@ -597,6 +597,15 @@ def _loading_rule(raw: dict, out: dict, key: str) -> None:
                 )
 
 
+def _material_rule(raw: dict, out: dict, key: str) -> None:
+    given = [k for k in ("tensile_strength", "fracture_energy") if k in raw]
+    if len(given) != 1:
+        raise CaseError(
+            "give exactly one of 'tensile_strength' (MPa) or 'fracture_energy' (N/mm)",
+            join(key, "tensile_strength"),
+        )
+
+
 def _top_rule(raw: dict, out: dict, key: str) -> None:
     _loaded_set_rule(raw, out, key)
     _dimension_rule(raw, out, key)
@@ -744,9 +753,17 @@ SCHEMA = Table(
                     "E": Key(POSITIVE, REQUIRED, "MPa", "Young's modulus the lattice is fitted to"),
                     "tensile_strength": Key(
                         POSITIVE,
-                        REQUIRED,
+                        ABSENT,
                         "MPa",
-                        "uniaxial tensile strength the bonds are fitted to",
+                        "uniaxial tensile strength the bonds are fitted to (give this or "
+                        "fracture_energy)",
+                    ),
+                    "fracture_energy": Key(
+                        POSITIVE,
+                        ABSENT,
+                        "N/mm",
+                        "fracture energy G_c the bonds are fitted to instead (mesh-objective "
+                        "dissipation; the implied strength is reported)",
                     ),
                     "thickness": Key(POSITIVE, 1.0, "mm", "out-of-plane thickness of the plate"),
                     "poisson": Key(
@@ -756,7 +773,8 @@ SCHEMA = Table(
                         "the material's Poisson ratio, informational only (the lattice's is shown "
                         "by `pldem info`)",
                     ),
-                }
+                },
+                rule=_material_rule,
             ),
             REQUIRED,
             "",
@@ -962,6 +980,60 @@ SCHEMA = Table(
                     ),
                     "loaded_set": Key(
                         String(), ABSENT, "", "support whose displacement/reaction is the load"
+                    ),
+                    "mode": Key(
+                        String(STEPPING_MODES),
+                        _STEPPING.mode,
+                        "",
+                        "fixed: the targets are the steps; event: increments end when the most "
+                        "stretched bond reaches s_d, one breaking event at a time",
+                    ),
+                    "event_tolerance": Key(
+                        Number(0.0, 1.0, open_low=True, open_high=True),
+                        _STEPPING.event_tolerance,
+                        "-",
+                        "event mode: accepted overshoot of s/s_d above 1",
+                    ),
+                    "control": Key(
+                        Table(
+                            {
+                                "type": Key(
+                                    String(("opening",)),
+                                    "opening",
+                                    "",
+                                    "indirect displacement control by an opening between two "
+                                    "particles",
+                                ),
+                                "a": Key(
+                                    NumberList(Number()),
+                                    REQUIRED,
+                                    "mm",
+                                    "point; the particle nearest to it is one side of the opening",
+                                ),
+                                "b": Key(
+                                    NumberList(Number()),
+                                    REQUIRED,
+                                    "mm",
+                                    "point; the particle nearest to it is the other side",
+                                ),
+                                "direction": Key(
+                                    NumberList(Number()),
+                                    REQUIRED,
+                                    "-",
+                                    "measuring direction n of the opening n.(u_b - u_a)",
+                                ),
+                                "opening": Key(
+                                    POSITIVE,
+                                    REQUIRED,
+                                    "mm",
+                                    "final opening; the steps / load_factors are fractions of it",
+                                ),
+                            }
+                        ),
+                        ABSENT,
+                        "",
+                        "solve for the load factor so that this opening grows monotonically "
+                        "(follows snap-back)",
                     ),
                 },
                 rule=_loading_rule,

@@ -42,11 +42,12 @@ class CheckpointError(ValueError):
     """A checkpoint that cannot be read or does not belong to the case."""
 
 
-def fingerprint(model: Model, load_factors: NDArray[np.float64]) -> str:
+def fingerprint(model: Model, load_factors: NDArray[np.float64], options: str = "") -> str:
     """SHA-256 over everything that fixes the computed history of ``model``.
 
-    Covers particles, pair table, pair-law constants, constraints and the
-    target load factors, so a case edited after the checkpoint is detected even
+    Covers particles, pair table, pair-law constants, constraints, the target
+    load factors and ``options`` (the repr of the solver, fracture, stepping and
+    control settings), so a case edited after the checkpoint is detected even
     when it has the same particle and pair counts.
     """
     h = hashlib.sha256()
@@ -63,6 +64,7 @@ def fingerprint(model: Model, load_factors: NDArray[np.float64]) -> str:
     add(model.layout.prescribed)
     add(model.layout.prescribed_values)
     add(np.asarray(load_factors, dtype=float))
+    h.update(options.encode())
     return h.hexdigest()
 
 
@@ -188,7 +190,9 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
     )
 
 
-def check_matches(ck: Checkpoint, model: Model, load_factors: NDArray[np.float64]) -> None:
+def check_matches(
+    ck: Checkpoint, model: Model, load_factors: NDArray[np.float64], options: str = ""
+) -> None:
     """Raise :class:`CheckpointError` unless ``ck`` belongs to ``model`` and ``load_factors``."""
     n, m = model.particles.count, model.pairs.count
     if ck.state.u.shape != (n, model.dim) or ck.state.intact.shape != (m,):
@@ -196,7 +200,7 @@ def check_matches(ck: Checkpoint, model: Model, load_factors: NDArray[np.float64
             f"checkpoint has {ck.state.u.shape[0]} particles and {ck.state.intact.size} pairs, "
             f"the case builds {n} and {m}"
         )
-    if ck.fingerprint != fingerprint(model, load_factors):
+    if ck.fingerprint != fingerprint(model, load_factors, options):
         raise CheckpointError(
             "checkpoint does not match the case (model or load factors changed since it was "
             "written)"

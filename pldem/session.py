@@ -66,6 +66,11 @@ MARKERS = ("case.toml", "history.csv", "checkpoint.npz", "run.log", "result.pvd"
 StepHook = Callable[[StepRecord, State], None]
 
 
+def run_options(setup) -> str:
+    """The settings besides the model that fix a history, as text for the fingerprint."""
+    return repr((setup.linear_solver, setup.newton, setup.fracture, setup.stepping, setup.control))
+
+
 class RunError(Exception):
     """A problem reported as one ``pldem: error:`` line with exit code 2."""
 
@@ -141,7 +146,7 @@ def prepare(args: argparse.Namespace) -> Job:
     setup = build_setup(case)
     try:
         ck = load_checkpoint(outdir / "checkpoint.npz")
-        check_matches(ck, setup.model, setup.load_factors)
+        check_matches(ck, setup.model, setup.load_factors, run_options(setup))
     except CheckpointError as exc:
         raise RunError(str(exc)) from None
     return Job(setup, case, outdir, ck)
@@ -240,7 +245,7 @@ class RunSession:
         self.quiet = quiet
         self.step_hook = step_hook
         self.guard = InterruptGuard()
-        self.fingerprint = fingerprint(self.model, self.targets)
+        self.fingerprint = fingerprint(self.model, self.targets, run_options(job.setup))
         self.rows: list[dict] = []
         self.vtu: list[PvdEntry] = []
         self.last_written_step = -1
@@ -391,7 +396,7 @@ class RunSession:
             equilibrium=eq,
             state=ck.state if ck else None,
             removals=ck.removals if ck else None,
-            control=getattr(s, "control", None),
+            control=s.control,
         )
         runner.loaded = self.loaded_set(runner)
         return runner

@@ -8,6 +8,7 @@ cd "$(dirname "$0")/.."
 max_ranks=${1:-2}
 out=${2:-/tmp/pldem-scaling}
 mkdir -p "$out"
+cores=$(nproc)
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 # one BLAS thread per rank: ranks, not threads, share the cores
 export OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1
@@ -20,10 +21,9 @@ sed -e 's/^width = 40.0 .*/width = 160.0/' -e 's/^height = 60.0 .*/height = 240.
 sed 's/^linear = .*/linear = "amg"/' "$out/plate40k.toml" > "$out/plate40k_gamg.toml"
 
 per_step() {  # mean of the per-step wall times logged in run.log
-  grep -o 'per load step' "$1/run.log" >/dev/null
   sed -n 's/.*(\([0-9.]*\) s wall, \([0-9.]*\) s per load step).*/\2/p' "$1/run.log"
 }
-echo "load average: $(cut -d' ' -f1-3 /proc/loadavg) on $(nproc) cores"
+echo "load average: $(cut -d' ' -f1-3 /proc/loadavg) on ${cores} cores"
 for case in plate40k plate40k_gamg; do
   for n in $(seq 1 "$max_ranks"); do
     d="$out/${case}_n$n"

@@ -91,6 +91,7 @@ def test_coarse_variant_of_shipped_case_runs(path):
         setup.newton,
         setup.fracture,
         setup.stepping,
+        control=setup.control,
     )
     records = runner.run()
     assert len(records) == k, runner.stopped_reason
@@ -175,7 +176,12 @@ def test_defaults_are_filled_in():
     assert d["potential"] == {"n": 2.0, "horizon": 5.0, "contact": True, "contact_exponent": 3.0}
     assert d["material"]["thickness"] == 1.0 and "poisson" not in d["material"]
     assert d["particles"]["arrangement"] == "square"
-    assert d["loading"] == {"steps": 100, "max_cutbacks": 8}
+    assert d["loading"] == {
+        "steps": 100,
+        "max_cutbacks": 8,
+        "mode": "fixed",
+        "event_tolerance": 1e-3,
+    }
     assert d["fracture"] == {
         "enabled": True,
         "strategy": "critical",

@@ -96,3 +96,29 @@ def test_inertia_is_reported_for_indefinite_tangents():
     assert not runner.stopped_reason
     if hist[-1].not_positive_definite:
         assert hist[-1].negative_pivots >= 1
+
+
+def test_shipped_snap_back_case_runs_through_the_cli(tmp_path):
+    from pathlib import Path
+
+    from pldem.cli import main
+    from pldem.output import read_csv_columns
+
+    case = Path(__file__).parent.parent / "cases" / "sent_opening_control.toml"
+    out = tmp_path / "out"
+    assert main(["run", str(case), "-o", str(out), "-q"]) == 0
+    h = read_csv_columns(out / "history.csv")
+    assert np.all(np.diff(np.asarray(h["opening"][1:])) > 0)
+    assert np.any(np.diff(np.asarray(h["displacement"])) < 0)  # snap-back followed
+    assert max(h["reaction"]) > 100 * abs(h["reaction"][-1])  # to complete separation
+
+
+def test_case_keys_select_event_stepping_and_fracture_energy():
+    from pldem.case import build_setup, default_case_text, parse_case
+
+    text = default_case_text().replace("[loading]\n", '[loading]\nmode = "event"\n')
+    text = text.replace("tensile_strength = 5.0", "fracture_energy = 0.01")
+    setup = build_setup(parse_case(text))
+    assert setup.stepping.mode == "event"
+    # G_c = 0.01 N/mm on this lattice implies a strength of a few MPa (G_c ~ spacing * f_t^2 / E)
+    assert 3.0 < setup.calibration.tensile_strength < 10.0

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Iterator, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -54,6 +54,8 @@ class DistributedState:
         Global bond states (the same on every rank).
     fragment : ndarray of int, shape [n]
     active : ndarray of bool, shape [n]
+    released : float
+        Cumulative energy released by bond removals (N mm), as ``State.extra["released"]``.
     """
 
     local: State
@@ -61,7 +63,6 @@ class DistributedState:
     fragment: NDArray[np.int64]
     active: NDArray[np.bool_]
     released: float = 0.0
-    extra: dict = field(default_factory=dict)
 
     def copy(self) -> DistributedState:
         """Deep copy of the arrays."""
