@@ -637,6 +637,7 @@ def _sections(data: dict, text: str, source: str) -> Case:
         nw["max_iterations"],
         nw["max_line_search"],
         nw["tangent"],
+        nw["inertia"],
     )
     out = data["output"]
     return Case(

@@ -1107,6 +1107,13 @@ SCHEMA = Table(
                                     "",
                                     "exact K(s), or the paper's max(K(s), 0)",
                                 ),
+                                "inertia": Key(
+                                    Boolean(),
+                                    _NEWTON.inertia,
+                                    "",
+                                    "count negative pivots of tangents that are not positive "
+                                    "definite (history column negative_pivots)",
+                                ),
                             }
                         ),
                         {},

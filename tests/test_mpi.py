@@ -62,7 +62,14 @@ strategy = "critical"
 linear = "auto"
 """
 
-MPI_ENV = {"OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1"}
+MPI_ENV = {
+    "OMPI_ALLOW_RUN_AS_ROOT": "1",  # CI runs as root
+    "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+    # containers often forbid the cross-memory attach of Open MPI's shared-memory transport
+    "OMPI_MCA_btl_vader_single_copy_mechanism": "none",
+    "OMP_NUM_THREADS": "1",  # one BLAS thread per rank
+    "OPENBLAS_NUM_THREADS": "1",
+}
 
 
 def mpirun(n: int, *args: str) -> subprocess.CompletedProcess:

@@ -47,6 +47,19 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def unsupported(setup) -> None:
+    """Raise :class:`pldem.session.RunError` for case features the distributed runner lacks."""
+    from ..session import RunError
+
+    if getattr(setup, "control", None) is not None:
+        raise RunError("loading.control (opening control) is not supported by distributed runs")
+    if setup.stepping.mode != "fixed":
+        raise RunError(
+            f"stepping mode {setup.stepping.mode!r} is not supported by distributed runs "
+            "(only 'fixed')"
+        )
+
+
 def _agree(comm, error: str) -> str:
     """Rank 0's error message, on every rank ('' for none)."""
     return comm.tompi4py().bcast(error, root=0)
@@ -72,21 +85,24 @@ def run(argv: Sequence[str] | None = None) -> int:
     from ..session import RunError, prepare
 
     error = ""
-    setup = case = outdir = None
-    try:
-        if rank == 0:  # validates the case, then prepares the output directory
-            job = prepare(args)
-            setup, case, outdir = job.setup, job.case, job.outdir
-        else:  # the same deterministic model, without touching the directory
-            case = (
-                parse_case(default_case_text(), "cracked_plate.toml")
-                if args.case is None
-                else load_case(args.case)
-            )
-            setup = build_setup(case)
-            outdir = Path(args.output or case.output.directory)
+    setup = case = None
+    try:  # every rank builds the same deterministic model
+        case = (
+            parse_case(default_case_text(), "cracked_plate.toml")
+            if args.case is None
+            else load_case(args.case)
+        )
+        setup = build_setup(case)
+        unsupported(setup)
     except (CaseError, RunError) as exc:
         error = str(exc)
+    error = _agree(comm, error)
+    outdir = Path(args.output or (case.output.directory if case else "."))
+    if not error and rank == 0:  # the rules and messages of `pldem run` for the directory
+        try:
+            outdir = prepare(args).outdir
+        except (CaseError, RunError) as exc:
+            error = str(exc)
     error = _agree(comm, error)
     if error:
         if rank == 0:
