@@ -168,12 +168,16 @@ def test_parallel_output_files(runs):
     assert n_lines == serial.cells_dict["line"].shape[0]
 
 
-def test_bad_case_fails_cleanly_on_every_rank(tmp_path):
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [(("E = 2.0e4", "E = -1.0"), "material.E"), (("steps = 4", 'steps = 4\nmode = "event"'), "event")],
+)
+def test_bad_or_unsupported_case_fails_cleanly_on_every_rank(tmp_path, change, key):
     case = tmp_path / "bad.toml"
-    case.write_text(CASE.replace("E = 2.0e4", "E = -1.0"))
+    case.write_text(CASE.replace(*change))
     p = mpirun(2, "run", str(case), "-o", str(tmp_path / "out"))
     assert p.returncode == 2
-    assert p.stderr.count("pldem: error:") == 1 and "material.E" in p.stderr
+    assert p.stderr.count("pldem: error:") == 1 and key in p.stderr
     assert not (tmp_path / "out").exists()
 
 
