@@ -170,7 +170,10 @@ def test_parallel_output_files(runs):
 
 @pytest.mark.parametrize(
     ("change", "key"),
-    [(("E = 2.0e4", "E = -1.0"), "material.E"), (("steps = 4", 'steps = 4\nmode = "event"'), "event")],
+    [
+        (("E = 2.0e4", "E = -1.0"), "material.E"),
+        (("steps = 4", 'steps = 4\nmode = "event"'), "event"),
+    ],
 )
 def test_bad_or_unsupported_case_fails_cleanly_on_every_rank(tmp_path, change, key):
     case = tmp_path / "bad.toml"
