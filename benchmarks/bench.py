@@ -124,6 +124,10 @@ def fmt(x, spec=".3g", unit=""):
 
 def size_table(res: dict, dgemm: float) -> str:
     """Markdown table of one size."""
+    if "error" in res:
+        note = f"**incomplete: {res['error'][:200]}**\n\n"
+    else:
+        note = ""
     if "error" in res and "particles" not in res:
         return f"### size {res.get('target')}: ERROR\n\n```\n{res.get('trace', res['error'])}\n```\n"
     c = res.get("components", {})
@@ -151,10 +155,10 @@ def size_table(res: dict, dgemm: float) -> str:
             if "factor_nnz" in c
             else "-",
         ),
-        ("load step L1 -> L2 (max stretch q at L2)", f"{res['L1']:.3g} -> {res['L2']:.3g} (q = {res['q_L2']:.3f})"),
+        ("load step L1 -> L2 (max stretch q at L2)", f"{res.get('L1', 0):.3g} -> {res.get('L2', 0):.3g} (q = {fmt(res.get('q_L2'), '.3f')})"),
         ("peak RSS (whole worker) / after pldem", f"{fmt(res.get('rss_peak_mib'), '.0f')} MiB / {fmt(res.get('rss_pldem_mib'), '.0f')} MiB"),
     ]
-    out = [f"### {res['name']} ({res['particles']:,} particles)\n", "| quantity | value |", "|---|---|"]
+    out = [f"### {res['name']} ({res['particles']:,} particles)\n", note, "| quantity | value |", "|---|---|"]
     out += [f"| {a} | {b} |" for a, b in rows]
     out.append("")
     # solver comparison
@@ -325,8 +329,10 @@ def main(argv=None) -> int:
         results.append(res)
         if "particles" in res:
             last[kind] = res
-        table = size_table(res, dgemm)
-        print(table, flush=True)
+        try:
+            print(size_table(res, dgemm), flush=True)
+        except Exception as exc:  # noqa: BLE001  (never lose the other sizes to a table bug)
+            print(f"(could not render size {size:g}: {exc!r})", flush=True)
     total = time.perf_counter() - t_start
     header = (
         f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers {args.peers}`"

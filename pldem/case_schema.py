@@ -71,6 +71,11 @@ class CaseError(ValueError):
         self.source = source
         super().__init__(self._format())
 
+    def __str__(self) -> str:
+        # escape anything that is not printable (str.splitlines breaks at \x1c-\x1e,
+        # \x85, \u2028, ...), so the message is one line whatever the user typed
+        return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in self._format())
+
     @property
     def has_value(self) -> bool:
         """Whether an offending value was given."""

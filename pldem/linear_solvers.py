@@ -19,6 +19,8 @@ Names
 ``splu``     SciPy's SuperLU (works on indefinite matrices too).
 ``auto``     ``cholmod`` when scikit-sparse imports, else ``splu`` below
              ``amg_above`` unknowns and ``amg`` above (the fallback is logged).
+``petsc``    PETSc KSP (CG + GAMG with the rigid-body near-nullspace, or a MUMPS
+             Cholesky), see :mod:`pldem.petsc_solver`; needs petsc4py.
 
 A tangent that is not positive definite makes ``cholmod`` raise
 :class:`NotPositiveDefiniteError` and ``amg`` raise :class:`LinearSolveError`
@@ -405,11 +407,18 @@ def _make_cholmod(**kwargs: Any) -> LinearSolver:
     return CholmodSolver(**kwargs)
 
 
+def _make_petsc(**kwargs: Any) -> LinearSolver:
+    from .petsc_solver import PetscSolver  # petsc4py is imported only when "petsc" is chosen
+
+    return PetscSolver(**kwargs)
+
+
 SOLVERS: dict[str, Callable[..., LinearSolver]] = {
     "cholmod": _make_cholmod,
     "amg": AMGSolver,
     "splu": SuperLUSolver,
     "auto": _make_auto,
+    "petsc": _make_petsc,
 }
 
 
@@ -437,6 +446,8 @@ def make_linear_solver(
         return SOLVERS[name](**options)
     except TypeError as exc:
         raise ValueError(f"linear solver {name!r}: bad option ({exc})") from exc
+    except ImportError as exc:  # "petsc" without petsc4py: a case error, not a traceback
+        raise ValueError(f"linear solver {name!r} is not available: {exc}") from exc
 
 
 def negative_pivots(A: sp.spmatrix) -> int:

@@ -24,9 +24,9 @@ Cholesky inertia has negative pivots) raises
 (divergence, iteration limit, a PETSc error) :class:`LinearSolveError`; the
 Newton solver then applies its documented fallback.
 
-Importing this module registers ``"petsc"`` in
-:data:`pldem.linear_solvers.SOLVERS`.  petsc4py is imported lazily, when a
-solver is made, so the module imports without PETSc.
+``"petsc"`` is registered in :data:`pldem.linear_solvers.SOLVERS`, which
+imports this module only when the solver is made; petsc4py is imported then
+too, so pldem imports without PETSc.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
-from .linear_solvers import SOLVERS, LinearSolveError, LinearSolver, NotPositiveDefiniteError
+from .linear_solvers import LinearSolveError, LinearSolver, NotPositiveDefiniteError
 
 Array = NDArray[np.float64]
 
@@ -295,5 +295,3 @@ class PetscSolver(LinearSolver):
             return f"petsc ({self.ksp_type} + {self.factor_solver} {self.pc_type})"
         return f"petsc ({self.ksp_type} + {self.pc_type}, rtol {self.rtol:g})"
 
-
-SOLVERS["petsc"] = PetscSolver

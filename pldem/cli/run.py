@@ -61,7 +61,12 @@ def main(argv: Sequence[str] | None = None, *, step_hook: StepHook | None = None
     (a test hook: raising KeyboardInterrupt there acts like Ctrl-C).
     """
     from ..case import CaseError
+    from ..parallel import launched_ranks
 
+    if launched_ranks() > 1:  # `mpirun -n N pldem run ...`: the distributed runner
+        from ..parallel.cli import run as run_parallel
+
+        return run_parallel(argv)
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
