@@ -154,7 +154,7 @@ class Removal:
     stretch_ratio: float
 
 
-def _merge(diag: dict, rep: NewtonReport) -> None:
+def merge_diagnostics(diag: dict, rep: NewtonReport) -> None:
     """Accumulate a Newton report's counters into a step's diagnostics."""
     diag["newton_iterations"] = diag.get("newton_iterations", 0) + rep.iterations
     diag["linear_iterations"] = diag.get("linear_iterations", 0) + rep.linear_iterations
@@ -345,7 +345,7 @@ class LoadHistoryRunner:
             trial.dissipated += removed_energy
             trial.fragment, trial.active = find_fragments(self.model, trial.intact)
             rep = self._solve(trial, hold)
-            _merge(diag, rep)
+            merge_diagnostics(diag, rep)
             iterations += rep.iterations
             if not rep.converged:
                 self.failure = (
@@ -395,7 +395,7 @@ class LoadHistoryRunner:
             t = lo_t + (goal - lo_q) * (hi_t - lo_t) / (hi_q - lo_q)
             t = min(max(t, lo_t + 1e-3 * (hi_t - lo_t)), hi_t - 1e-3 * (hi_t - lo_t))
             trial = self._solve(lo, t)
-            _merge(diag, trial)
+            merge_diagnostics(diag, trial)
             if not trial.converged:
                 hi_t, hi_q = t, max(hi_q, 1.0 + 2 * tol)  # treat as past the event
                 continue
@@ -442,7 +442,7 @@ class LoadHistoryRunner:
                 goal = min(target, self.progress(self.state) + increment)
                 diag: dict = {}
                 rep = self._solve(self.state, goal)
-                _merge(diag, rep)
+                merge_diagnostics(diag, rep)
                 failure = "" if rep.converged else rep.reason
                 if rep.converged and event:
                     rep = self._locate_event(self.state, rep, diag)

@@ -32,7 +32,14 @@ from numpy.typing import NDArray
 from ..assembly import internal_force, pair_response
 from ..equilibrium import NewtonOptions, NewtonReport
 from ..fracture import STRATEGIES, find_fragments
-from ..loading import FractureOptions, Removal, SteppingOptions, StepRecord, loaded_set
+from ..loading import (
+    FractureOptions,
+    Removal,
+    SteppingOptions,
+    StepRecord,
+    loaded_set,
+    merge_diagnostics,
+)
 from ..model import Model
 from ..state import State
 from .decomposition import Decomposition
@@ -73,16 +80,6 @@ class DistributedState:
             self.active.copy(),
             self.released,
         )
-
-
-def _merge(diag: dict, rep: NewtonReport) -> None:
-    """Accumulate a Newton report's counters into a step's diagnostics (as the serial loop)."""
-    diag["newton_iterations"] = diag.get("newton_iterations", 0) + rep.iterations
-    diag["linear_iterations"] = diag.get("linear_iterations", 0) + rep.linear_iterations
-    diag["not_positive_definite"] = (
-        diag.get("not_positive_definite", 0) + rep.clipped + (rep.shifts > 0)
-    )
-    diag["negative_pivots"] = max(diag.get("negative_pivots", 0), rep.negative_pivots)
 
 
 class DistributedRunner:
@@ -284,7 +281,7 @@ class DistributedRunner:
             trial.local.fragment = trial.fragment[self.dec.particles]
             trial.local.active = trial.active[self.dec.particles]
             rep, new = self._solve(trial, hold)
-            _merge(diag, rep)
+            merge_diagnostics(diag, rep)
             iterations += rep.iterations
             if not rep.converged:
                 self.failure = (
@@ -323,7 +320,7 @@ class DistributedRunner:
                 goal = min(target, self.state.local.load_factor + increment)
                 diag: dict = {}
                 rep, new = self._solve(self.state, goal)
-                _merge(diag, rep)
+                merge_diagnostics(diag, rep)
                 failure = "" if rep.converged else rep.reason
                 rounds = broken = 0
                 iterations = diag.get("newton_iterations", 0)
