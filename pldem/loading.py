@@ -108,7 +108,9 @@ class StepRecord:
     set along its loading component; ``reactions`` holds every set's reaction
     vector.  ``reaction_before_fracture`` is the reaction of the converged
     state of this step *before* its bond removals (the load that broke them;
-    the peak load is the maximum of this column).  Energies in N mm.
+    the peak load is the maximum of this column).  ``opening`` is the
+    controlled opening (mm) under opening control, 0 otherwise (no NaN is ever
+    written).  Energies in N mm.
     """
 
     step: int
@@ -125,11 +127,11 @@ class StepRecord:
     released: float
     cutbacks: int
     free_fragments: int
-    reaction_before_fracture: float = float("nan")
+    reaction_before_fracture: float = 0.0
     linear_iterations: int = 0
     not_positive_definite: int = 0
     negative_pivots: int = 0
-    opening: float = float("nan")
+    opening: float = 0.0
     reactions: dict[str, list[float]] = field(default_factory=dict)
 
     def row(self) -> dict[str, float | int]:
@@ -286,7 +288,7 @@ class LoadHistoryRunner:
             linear_iterations=int(diag.get("linear_iterations", 0)),
             not_positive_definite=int(diag.get("not_positive_definite", 0)),
             negative_pivots=int(diag.get("negative_pivots", 0)),
-            opening=float("nan") if self.control is None else self.progress(state),
+            opening=0.0 if self.control is None else self.progress(state),
             reactions=reactions,
         )
 
