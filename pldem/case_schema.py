@@ -37,6 +37,15 @@ _FRACTURE = FractureOptions()
 _STEPPING = SteppingOptions()
 
 
+def printable(text: str) -> str:
+    """``text`` on one printable line: line breaks and tabs become spaces, other
+    non-printable characters their escapes (``str.splitlines`` also breaks at
+    \x1c-\x1e, \x85, \u2028, ...), runs of spaces collapse."""
+    text = text.replace("\r", " ").replace("\n", " ").replace("\t", " ")
+    text = "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in text)
+    return " ".join(text.split())
+
+
 class CaseError(ValueError):
     """Bad case input.
 
@@ -65,16 +74,11 @@ class CaseError(ValueError):
         value: Any = _NO_VALUE,
         source: str | None = None,
     ) -> None:
-        self.reason = " ".join(str(reason).split())  # one line, always
+        self.reason = printable(str(reason))  # one line, always
         self.key = key
         self.value = value
         self.source = source
         super().__init__(self._format())
-
-    def __str__(self) -> str:
-        # escape anything that is not printable (str.splitlines breaks at \x1c-\x1e,
-        # \x85, \u2028, ...), so the message is one line whatever the user typed
-        return "".join(ch if ch.isprintable() else repr(ch)[1:-1] for ch in self._format())
 
     @property
     def has_value(self) -> bool:
@@ -82,12 +86,13 @@ class CaseError(ValueError):
         return self.value is not CaseError._NO_VALUE
 
     def _format(self) -> str:
-        head = f"{self.source}: " if self.source else ""
-        if self.key is None or (not self.has_value and f"'{self.key}'" in self.reason):
+        head = f"{printable(self.source)}: " if self.source else ""
+        key = printable(self.key) if self.key is not None else None
+        if key is None or (not self.has_value and f"'{key}'" in self.reason):
             return f"{head}{self.reason}"
         if self.has_value:
-            return f"{head}{self.key} = {show(self.value)}: {self.reason}"
-        return f"{head}{self.key}: {self.reason}"
+            return f"{head}{key} = {printable(show(self.value))}: {self.reason}"
+        return f"{head}{key}: {self.reason}"
 
     def with_source(self, source: str) -> CaseError:
         """Copy of this error attributed to the case file ``source``."""

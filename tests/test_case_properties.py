@@ -14,6 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from pldem.case import CaseError, build_setup, parse_case
+from pldem.case_schema import printable
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -246,7 +247,7 @@ def test_mutated_case_builds_or_raises_case_error(doc):
         message = str(err)
         assert "\n" not in message and message.startswith("mutated.toml: ")
         if err.key is not None:
-            assert err.key in message
+            assert printable(err.key) in message
         return
     assert setup.model.particles.count > 0
     assert setup.load_factors.size > 0

@@ -1,10 +1,10 @@
 """No NaN or inf is ever handed on: a non-finite evaluation is a failed solve (cut back)."""
 
 import numpy as np
+from _builders import tension_plate
 
 import pldem.assembly as assembly
 import pldem.equilibrium as equilibrium
-from _builders import tension_plate
 from pldem import LoadHistoryRunner
 
 
