@@ -129,7 +129,7 @@ def test_default_case_is_the_shipped_cracked_plate():
 
 
 def test_default_case_matches_the_hand_built_plate():
-    """The default case builds what benchmarks/_scratch_cracked_plate.py builds by hand."""
+    """The default case builds what the README's Python quickstart builds by hand."""
     case = default_case()
     setup = build_setup(case)
     model = setup.model
