@@ -18,7 +18,7 @@ below the first break, and measures
   dynamic relaxation (``pldem.dynamics.relax``), and how far their final
   positions are from pldem's equilibrium.
 
-Peers whose estimated time (scaled from the previous size as N^1.5) exceeds
+Peers whose estimated time (scaled from the previous size as N^2) exceeds
 ``--peer-limit`` seconds are reported as "skipped (est. > 10 min)".  The dense
 dgemm rate (4000 x 4000 numpy matmul) is measured once.  Nothing here asserts a time.
 """
@@ -61,7 +61,11 @@ def run_size(kind: str, size: float, args, skip_peers: list[str], skip_solvers: 
         "--size",
         repr(size),
         "--solvers",
-        args.solvers_big if size > args.amg_only_above else args.solvers,
+        args.solvers_big
+        if size > args.amg_only_above
+        else args.solvers_mid
+        if size > args.mid_above
+        else args.solvers,
         "--peers",
         args.peers,
         "--lammps-np",
@@ -283,6 +287,8 @@ def main(argv=None) -> int:
     p.add_argument("--box3d", default="2.7e4", help="3D simple-cubic box sizes (particles); '' for none")
     p.add_argument("--peers", default="lammps,dr")
     p.add_argument("--solvers", default="cholmod,amg,splu")
+    p.add_argument("--solvers-mid", default="cholmod", help="linear solvers above --mid-above")
+    p.add_argument("--mid-above", type=float, default=1e5)
     p.add_argument("--solvers-big", default="amg", help="linear solvers above --amg-only-above")
     p.add_argument("--amg-only-above", type=float, default=5e5)
     p.add_argument("--peer-limit", type=float, default=600.0, help="skip a peer estimated above this (s)")
@@ -313,7 +319,9 @@ def main(argv=None) -> int:
         skip_peers, skip_solvers = [], []
         prev = last.get(kind)
         if prev is not None:
-            scale = (size / prev["particles"]) ** 1.5
+            # measured: LAMMPS CG went 0.35 s -> 29 s from 2.5e3 to 4e4 (N^1.6) and past
+            # 600 s at 1.6e5 (N^>2.2); N^2 keeps the default run near 20 minutes
+            scale = (size / prev["particles"]) ** 2.0
             for key, t in peer_times(prev).items():
                 if t * scale > args.peer_limit:
                     if key.startswith("solver_"):

@@ -30,6 +30,7 @@ when CG fails; the Newton solver then applies its documented fallback
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 import warnings
@@ -43,6 +44,23 @@ from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
 log = logging.getLogger("pldem.linear_solvers")
+
+
+_controller = None
+
+
+def blas_threads(limit: int | None):
+    """Context limiting BLAS threads (threadpoolctl); ``None`` leaves them alone."""
+    global _controller
+    if limit is None:
+        return contextlib.nullcontext()
+    try:
+        from threadpoolctl import ThreadpoolController
+    except ImportError:  # optional speed-up only
+        return contextlib.nullcontext()
+    if _controller is None:
+        _controller = ThreadpoolController()
+    return _controller.limit(limits=limit, user_api="blas")
 
 
 class LinearSolveError(RuntimeError):
@@ -111,7 +129,8 @@ def preconditioned_cg(
 ) -> tuple[Array, int, bool]:
     """Conjugate gradients preconditioned by ``precondition``; stops on negative curvature.
 
-    Returns ``(x, iterations, converged)``.
+    Returns ``(x, iterations, converged)``; on failure ``iterations < maxiter``
+    means negative curvature was met (the matrix is not positive definite).
     """
     x = np.zeros_like(b)
     r = b.copy()
@@ -157,6 +176,10 @@ class CholmodSolver(LinearSolver):
         CG iterations allowed on the old factor before refactorising (a
         supernodal factorisation of a 2D lattice costs about 25 solves, so 12
         keeps a failed attempt cheaper than the factorisation it tries to save).
+
+    Triangular solves (and the reused-factor CG built on them) run on one BLAS
+    thread: they are memory-bound, and on a loaded machine thread contention
+    made them up to 5x slower; the factorisation keeps all threads.
     """
 
     name = "cholmod"
@@ -240,9 +263,10 @@ class CholmodSolver(LinearSolver):
             self._skip -= 1
             return None
         t0 = time.perf_counter()
-        x, its, ok = preconditioned_cg(
-            A, b, self.factor.solve_A, self.reuse_rtol, self.reuse_max_iterations
-        )
+        with blas_threads(1):
+            x, its, ok = preconditioned_cg(
+                A, b, self.factor.solve_A, self.reuse_rtol, self.reuse_max_iterations
+            )
         self.stats["solve_time"] += time.perf_counter() - t0
         self.stats["iterations"] += its
         if ok:
@@ -266,7 +290,8 @@ class CholmodSolver(LinearSolver):
             return x
         factor = self.factorize(A)
         t0 = time.perf_counter()
-        x = factor.solve_A(b)
+        with blas_threads(1):
+            x = factor.solve_A(b)
         self._last_solve_time = time.perf_counter() - t0
         self.stats["solves"] += 1
         self.stats["solve_time"] += self._last_solve_time
@@ -321,7 +346,7 @@ class AMGSolver(LinearSolver):
 
     name = "amg"
 
-    def __init__(self, tol: float = 1e-10, maxiter: int = 2000, rebuild_every: int = 1) -> None:
+    def __init__(self, tol: float = 1e-10, maxiter: int = 300, rebuild_every: int = 1) -> None:
         super().__init__()
         import pyamg  # noqa: F401  (fail early if missing)
 
@@ -338,11 +363,8 @@ class AMGSolver(LinearSolver):
 
         A = sp.csr_matrix(A)
         t0 = time.perf_counter()
-        if (
-            self._ml is None
-            or self._age >= self.rebuild_every
-            or self._ml.levels[0].A.shape != A.shape
-        ):
+        stale = self._ml is None or self._age >= self.rebuild_every
+        if stale or self._ml.levels[0].A.shape != A.shape:
             B = near_nullspace if near_nullspace is not None else np.ones((A.shape[0], 1))
             self._ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="symmetric")
             self._age = 0
@@ -350,19 +372,18 @@ class AMGSolver(LinearSolver):
         self._age += 1
         t1 = time.perf_counter()
         M = self._ml.aspreconditioner(cycle="V")
-        its = 0
-
-        def count(_: Array) -> None:
-            nonlocal its
-            its += 1
-
-        x, info = spla.cg(A, b, rtol=self.tol, atol=0.0, maxiter=self.maxiter, M=M, callback=count)
+        # our CG, not scipy's: it stops at negative curvature, so an indefinite exact
+        # tangent is reported at once (and replaced by the clipped one) instead of
+        # iterating to maxiter
+        x, its, ok = preconditioned_cg(A, b, M.matvec, self.tol, self.maxiter)
         self.stats["factor_time"] += t1 - t0
         self.stats["solve_time"] += time.perf_counter() - t1
         self.stats["solves"] += 1
         self.stats["iterations"] += its
-        if info != 0 or not np.all(np.isfinite(x)):
-            raise LinearSolveError(f"AMG-CG did not converge (info={info}, {its} iterations)")
+        if not ok and its < self.maxiter:
+            raise NotPositiveDefiniteError(f"AMG-CG met negative curvature ({its} iterations)")
+        if not ok or not np.all(np.isfinite(x)):
+            raise LinearSolveError(f"AMG-CG did not converge in {its} iterations")
         return x
 
     def describe(self) -> str:
