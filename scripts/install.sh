@@ -20,7 +20,8 @@ SUDO=""
 # SuiteSparse 5.12 (Debian) pairs with scikit-sparse<0.5; OpenBLAS (pthread) makes CHOLMOD's
 # supernodal factorisation ~3.6x faster than the reference BLAS.
 pkgs=(libsuitesparse-dev libopenblas0-pthread)
-[ "$want_test" = 1 ] && pkgs+=(paraview xvfb)
+# paraview + xvfb for the ParaView test; the X/GL libraries the gmsh wheel loads (.geo meshing)
+[ "$want_test" = 1 ] && pkgs+=(paraview xvfb libglu1-mesa libxcursor1 libxft2 libxinerama1 libopengl0)
 # Debian's PETSc 3.18 is built with Open MPI, MUMPS and PT-Scotch; openmpi-bin has mpirun
 [ "$want_petsc" = 1 ] && pkgs+=(petsc-dev openmpi-bin)
 missing=()
