@@ -21,7 +21,9 @@ SUDO=""
 # supernodal factorisation ~3.6x faster than the reference BLAS.
 pkgs=(libsuitesparse-dev libopenblas0-pthread)
 # paraview + xvfb for the ParaView test; the X/GL libraries the gmsh wheel loads (.geo meshing)
-[ "$want_test" = 1 ] && pkgs+=(paraview xvfb libglu1-mesa libxcursor1 libxft2 libxinerama1 libopengl0)
+# (pvpython is in python3-paraview and xvfb-run needs xauth: both only recommended, so named)
+[ "$want_test" = 1 ] && pkgs+=(paraview python3-paraview xvfb xauth libglu1-mesa libxcursor1
+                               libxft2 libxinerama1 libopengl0)
 # Debian's PETSc 3.18 is built with Open MPI, MUMPS and PT-Scotch; openmpi-bin has mpirun
 [ "$want_petsc" = 1 ] && pkgs+=(petsc-dev openmpi-bin)
 missing=()
@@ -30,7 +32,8 @@ for p in "${pkgs[@]}"; do
 done
 if [ "${#missing[@]}" -gt 0 ]; then
   $SUDO apt-get update
-  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y --no-install-recommends "${missing[@]}"
+  # with recommends: that is how the ParaView stack (GL drivers for Xvfb) was verified
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y "${missing[@]}"
 fi
 
 if [ "$want_petsc" = 1 ]; then
