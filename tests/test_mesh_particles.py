@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import meshio
 import numpy as np
 import pytest
+from test_verification_3d import SUPPORTS_3D
 
 from pldem.case import CaseError, build_setup, parse_case
 from pldem.geometry import inside_rings
@@ -200,7 +200,6 @@ def test_read_mesh_errors(tmp_path):
         read_mesh(lines, 3)
 
 
-@pytest.mark.skipif(importlib.util.find_spec("gmsh") is None, reason="gmsh module not installed")
 def test_geo_file_is_meshed_with_gmsh(tmp_path):
     geo = tmp_path / "box.geo"
     geo.write_text(
@@ -217,7 +216,8 @@ def test_geo_file_is_meshed_with_gmsh(tmp_path):
 
 
 # -- through the case format ------------------------------------------------------------------
-MESH_CASE = """
+MESH_CASE = (
+    """
 [material]
 E = 2.0e4
 tensile_strength = 5.0
@@ -229,33 +229,16 @@ tensile_strength = 5.0
 dim = 3
 mesh = "{mesh}"
 {mode}
-
-[[supports]]
-name = "rollers"
-region = "bottom"
-fixed = ["y"]
-
-[[supports]]
-name = "pin"
-region = "bottom_left_back"
-fixed = ["x", "y", "z"]
-
-[[supports]]
-name = "twist"
-region = "bottom_right_back"
-fixed = ["y", "z"]
-
-[[supports]]
-name = "top"
-region = "top"
-displacement = {{ y = {uy} }}
-
+"""
+    + SUPPORTS_3D
+    + """
 [loading]
 steps = 1
 
 [fracture]
 enabled = false
 """
+)
 
 
 def mesh_case(tmp_path: Path, mesh: str, mode: str, particles: str, uy: float) -> str:
