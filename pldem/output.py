@@ -336,7 +336,7 @@ def plot_force_displacement(
     ax = fig.add_subplot()
     ax.plot(d, F, "-o", ms=2.5, lw=1.2, color="tab:blue")
     if F.size:
-        k = int(np.argmax(F))
+        k = int(np.argmax(np.abs(F)))  # largest load in magnitude (pushed beams: negative)
         ax.plot(d[k], F[k], "v", color="tab:red", ms=7)
         ax.annotate(f"peak {F[k]:.4g} N", (d[k], F[k]), textcoords="offset points", xytext=(8, 4))
     ax.set_xlabel("displacement (mm)")

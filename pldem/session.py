@@ -580,7 +580,9 @@ class RunSession:
         F = np.array([float(r["reaction"]) for r in self.rows])
         broken = int(self.rows[-1]["broken_bonds"]) if self.rows else 0
         steps = int(self.rows[-1]["step"]) if self.rows else 0
-        return (float(F.max()) if F.size else 0.0, float(F[-1]) if F.size else 0.0, broken, steps)
+        # the peak is the largest load in magnitude: beams are pushed (negative reactions)
+        peak = float(F[np.argmax(np.abs(F))]) if F.size else 0.0
+        return (peak, float(F[-1]) if F.size else 0.0, broken, steps)
 
     def summary_line(self) -> str:
         peak, final, broken, steps = self.stats()
