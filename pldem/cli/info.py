@@ -206,13 +206,29 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     t.add_row(
         "loaded set", escape(f"'{setup.loaded_set}', {axis} displacement {value:g} at full load")
     )
-    t.add_row("steps", f"{lf.size} (load factor {lf[0]:.4g} ... {lf[-1]:.4g})")
+    ctrl = setup.control
+    if ctrl is None:
+        t.add_row("steps", f"{lf.size} (load factor {lf[0]:.4g} ... {lf[-1]:.4g})")
+        t.add_row(
+            "increment",
+            f"{inc.min():.4g} ... {inc.max():.4g} = {inc.min() * value:.4g} ... "
+            f"{inc.max() * value:.4g} {length}",
+        )
+    else:
+        t.add_row(
+            "control",
+            f"opening of particles {ctrl.a} -> {ctrl.b} along {tuple(ctrl.direction)}; "
+            "the load factor is solved for",
+        )
+        t.add_row("steps", f"{lf.size} (opening {lf[0]:.4g} ... {lf[-1]:.4g} {length})")
+    st = setup.stepping
     t.add_row(
-        "increment",
-        f"{inc.min():.4g} ... {inc.max():.4g} = {inc.min() * value:.4g} ... "
-        f"{inc.max() * value:.4g} {length}",
+        "stepping",
+        "fixed targets"
+        if st.mode == "fixed"
+        else f"event-driven (tolerance {st.event_tolerance:g})",
     )
-    t.add_row("cutbacks allowed", f"{setup.stepping.max_cutbacks}")
+    t.add_row("cutbacks allowed", f"{st.max_cutbacks}")
     fr = setup.fracture
     t.add_row(
         "fracture",
