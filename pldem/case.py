@@ -68,7 +68,7 @@ from .geometry import (
     segments_cross_polygon,
 )
 from .linear_solvers import make_linear_solver
-from .loading import FractureOptions, SteppingOptions
+from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
 from .mesh_particles import MeshBody, cell_particles, fill_mesh, fill_polygon, read_mesh
 from .model import Model, build_model
 from .pair_laws import LennardJonesLaw
@@ -321,8 +321,7 @@ class Case:
 class Setup:
     """Everything a run needs, built from a :class:`Case` without solving.
 
-    Run it with ``LoadHistoryRunner(setup.model, setup.load_factors,
-    setup.linear_solver, setup.newton, setup.fracture, setup.stepping)``.
+    Run it with ``setup.make_runner().run()``.
 
     Attributes
     ----------
@@ -355,6 +354,24 @@ class Setup:
     loaded_set: str
     loaded_component: int = 0
     control: OpeningControl | None = None
+
+    def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
+        """The :class:`~pldem.loading.LoadHistoryRunner` of this setup.
+
+        ``load_factors`` replaces the targets (e.g. the first few); ``overrides``
+        go to the runner (``equilibrium``, ``state``, ``removals``, ...).
+        """
+        kwargs = dict(
+            linear_solver=self.linear_solver,
+            newton=self.newton,
+            fracture=self.fracture,
+            stepping=self.stepping,
+            control=self.control,
+            loaded=self.loaded_set,
+        )
+        kwargs.update(overrides)
+        targets = self.load_factors if load_factors is None else load_factors
+        return LoadHistoryRunner(self.model, targets, **kwargs)
 
 
 # -- parsing -------------------------------------------------------------------

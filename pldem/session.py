@@ -388,28 +388,12 @@ class RunSession:
             progress.solve(rep.iterations, rep.residuals[-1] if rep.residuals else None)
 
         eq = ObservedSolver(self.model, s.linear_solver, s.newton, on_solve=on_solve)
-        runner = LoadHistoryRunner(
-            self.model,
+        return s.make_runner(
             self.targets,
-            fracture=s.fracture,
-            stepping=s.stepping,
             equilibrium=eq,
             state=ck.state if ck else None,
             removals=ck.removals if ck else None,
-            control=s.control,
         )
-        runner.loaded = self.loaded_set(runner)
-        return runner
-
-    def loaded_set(self, runner: LoadHistoryRunner) -> tuple[str, int, float]:
-        """The case's loaded set and axis with its value at load factor 1 (mm)."""
-        name = getattr(self.setup, "loaded_set", "")
-        comp = int(getattr(self.setup, "loaded_component", 0))
-        for c in self.model.constraints:
-            if c.name == name:
-                values = dict(zip(c.components, c.values))
-                return name, comp, float(values.get(comp, 0.0))
-        return runner.loaded
 
     def start(self) -> None:
         ck = self.job.checkpoint

@@ -21,7 +21,6 @@ from pldem.case import (
     parse_case,
 )
 from pldem.case_schema import iter_keys
-from pldem.loading import LoadHistoryRunner
 from pldem.particles import lattice_box
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,15 +84,7 @@ def test_coarse_variant_of_shipped_case_runs(path):
     """A coarse copy of every shipped case takes its first load steps through the runner."""
     setup = build_setup(parse_case(coarse(path.read_text(), 2.0), path.name))
     k = min(3, setup.load_factors.size)
-    runner = LoadHistoryRunner(
-        setup.model,
-        setup.load_factors[:k],
-        setup.linear_solver,
-        setup.newton,
-        setup.fracture,
-        setup.stepping,
-        control=setup.control,
-    )
+    runner = setup.make_runner(setup.load_factors[:k])
     records = runner.run()
     assert len(records) == k, runner.stopped_reason
     # the body resists the prescribed motion: pulled (tension) or pushed (the beams)
@@ -108,14 +99,7 @@ def test_failure_cases_break_within_their_load_history(name, spacing):
     """The to-failure cases lose (almost) all their load before the last step."""
     text = (ROOT / "cases" / f"{name}.toml").read_text()
     setup = build_setup(parse_case(coarse(text, spacing), name))
-    runner = LoadHistoryRunner(
-        setup.model,
-        setup.load_factors,
-        setup.linear_solver,
-        setup.newton,
-        setup.fracture,
-        setup.stepping,
-    )
+    runner = setup.make_runner()
     records = runner.run()
     assert runner.stopped_reason == "" and len(records) == setup.load_factors.size
     peak = max(r.reaction for r in records)
@@ -158,9 +142,7 @@ def test_uniaxial_plate_is_linear_elastic():
     """The regression case: reaction = E strain x width x thickness up to the boundary layer."""
     setup = build_setup(load_case(ROOT / "cases" / "uniaxial_plate.toml"))
     assert not setup.fracture.enabled
-    runner = LoadHistoryRunner(
-        setup.model, setup.load_factors, setup.linear_solver, setup.newton, setup.fracture
-    )
+    runner = setup.make_runner()
     records = runner.run()
     assert len(records) == setup.load_factors.size
     f = np.array([r.reaction for r in records])

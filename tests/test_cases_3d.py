@@ -14,7 +14,6 @@ import pytest
 
 from pldem import cli
 from pldem.case import CaseError, build_setup, load_case, parse_case
-from pldem.loading import LoadHistoryRunner
 
 ROOT = Path(__file__).resolve().parents[1]
 CASES = ROOT / "cases"
@@ -38,9 +37,7 @@ def variant(name: str, spacing: float | None = None, steps: int | None = None, e
 def run(text: str, name: str, k: int | None = None):
     setup = build_setup(parse_case(text, f"{name}.toml"))
     factors = setup.load_factors if k is None else setup.load_factors[:k]
-    runner = LoadHistoryRunner(
-        setup.model, factors, setup.linear_solver, setup.newton, setup.fracture, setup.stepping
-    )
+    runner = setup.make_runner(factors)
     records = runner.run()
     assert len(records) == factors.size, runner.stopped_reason
     return setup, records

@@ -83,14 +83,7 @@ def case_2d(width: float, height: float, thickness: float) -> str:
 
 def solve(text: str) -> tuple[Setup, LoadHistoryRunner]:
     setup = build_setup(parse_case(text))
-    runner = LoadHistoryRunner(
-        setup.model,
-        setup.load_factors,
-        setup.linear_solver,
-        setup.newton,
-        setup.fracture,
-        setup.stepping,
-    )
+    runner = setup.make_runner()
     records = runner.run()
     assert len(records) == 1, runner.stopped_reason
     return setup, runner

@@ -171,10 +171,10 @@ class ParallelSession:
             s.stepping,
             partition=self.partition,
         )
+        from ..loading import loaded_set
+
         r = self.runner
-        name = s.loaded_set
-        values = {c.name: dict(zip(c.components, c.values)) for c in s.model.constraints}
-        r.loaded = (name, s.loaded_component, float(values[name].get(s.loaded_component, 0.0)))
+        r.loaded = loaded_set(s.model, s.loaded_set)  # the case's loaded support
         dec = r.dec
         counts = r.system.mpi.gather((dec.n_owned, dec.particles.size - dec.n_owned), root=0)
         setup_time = time.perf_counter() - t0
