@@ -61,7 +61,6 @@ def _write_tables(path: str, model: Model, lengths: np.ndarray, contact: bool, n
     """Bond tables: one LJ table per length class, plus the contact table."""
     law = model.law
     c = model.constants
-    rho = pl.peak_ratio(law.n)
     ranges = []
     with open(path, "w") as fh:
         fh.write("# pldem LJ-like bond law F(r) = -dPhi/dr, s = r - r0 (paper Eq. 11)\n")

@@ -146,23 +146,27 @@ def run(args) -> dict:
     out["q_L1"] = stretch_q(model, state1) if L1 > 0 else 0.0
 
     # -- one load step L1 -> L2, each linear solver -----------------------------------------
-    steps = {}
-    state2 = None
-    for name in solvers:
-        if name in args.skip_solver:
-            steps[name] = {"skipped": "est. > 10 min"}
-            continue
-        try:
-            e = eq if name == main else EquilibriumSolver(model, name)
-            e.pattern = pattern
-            res = timed_solve(e, state1, L2)
-            st = res.pop("_state")
-            if name == main:
-                state2 = st
-            steps[name] = res
-        except Exception as exc:  # noqa: BLE001
-            steps[name] = {"error": repr(exc)[:300]}
-        print(f"[{built.name}] step {name}: {steps[name]}", file=sys.stderr, flush=True)
+    def each_solver(start, label):
+        """Time the same solve from ``start`` at L2 with every linear solver."""
+        results, main_state = {}, None
+        for name in solvers:
+            if name in args.skip_solver:
+                results[name] = {"skipped": "est. > 10 min"}
+                continue
+            try:
+                e = eq if name == main else EquilibriumSolver(model, name)
+                e.pattern = pattern
+                res = timed_solve(e, start, L2)
+                st = res.pop("_state")
+                if name == main:
+                    main_state = st
+                results[name] = res
+            except Exception as exc:  # noqa: BLE001
+                results[name] = {"error": repr(exc)[:300]}
+            print(f"[{built.name}] {label} {name}: {results[name]}", file=sys.stderr, flush=True)
+        return results, main_state
+
+    steps, state2 = each_solver(state1, "step")
     out["step"] = steps
     if state2 is None or not steps[main].get("converged"):
         raise RuntimeError(f"load step with {main} did not converge: {steps[main]}")
@@ -211,23 +215,7 @@ def run(args) -> dict:
     trial.intact[idx] = False
     trial.fragment, trial.active = find_fragments(model, trial.intact)
     out["removed_q_range"] = [float(qb[idx].min()), float(qb[idx].max())]
-    reeq = {}
-    state3 = None
-    for name in solvers:
-        if name in args.skip_solver:
-            reeq[name] = {"skipped": "est. > 10 min"}
-            continue
-        try:
-            e = eq if name == main else EquilibriumSolver(model, name)
-            e.pattern = pattern
-            res = timed_solve(e, trial, L2)
-            st = res.pop("_state")
-            if name == main:
-                state3 = st
-            reeq[name] = res
-        except Exception as exc:  # noqa: BLE001
-            reeq[name] = {"error": repr(exc)[:300]}
-        print(f"[{built.name}] re-eq {name}: {reeq[name]}", file=sys.stderr, flush=True)
+    reeq, state3 = each_solver(trial, "re-eq")
     out["reeq"] = reeq
     out["rss_pldem_mib"] = rss_mib()
     if state3 is not None:
@@ -259,7 +247,7 @@ def run(args) -> dict:
                 )
     if "dr" in peers:
         out["peers"]["dr"] = {}
-        for pname, (start, lam, ref, scale) in problems.items():
+        for pname, (start, lam, ref, _scale) in problems.items():
             if "dr" in args.skip_peer:
                 out["peers"]["dr"][pname] = {"skipped": "est. > 10 min"}
                 continue
