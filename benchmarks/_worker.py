@@ -29,6 +29,7 @@ from _plates import box3d, cracked_plate, plate_spacing_for  # noqa: E402
 from pldem.assembly import TangentPattern, internal_force, pair_blocks, pair_response  # noqa: E402
 from pldem.equilibrium import EquilibriumSolver, NewtonOptions  # noqa: E402
 from pldem.fracture import find_fragments  # noqa: E402
+from pldem.loading import FractureOptions, LoadHistoryRunner  # noqa: E402
 from pldem.state import initial_state  # noqa: E402
 
 _PARTIAL: dict = {}
@@ -67,10 +68,10 @@ def best_of(fn, repeat: int) -> float:
     return min(ts)
 
 
-def timed_solve(eq: EquilibriumSolver, state, lam: float) -> dict:
+def timed_solve(eq: EquilibriumSolver, state, lam: float, guess=None) -> dict:
     st0 = dict(eq.linear_solver.stats)
     t0 = time.perf_counter()
-    rep = eq.solve(state, lam)
+    rep = eq.solve(state, lam, guess)
     total = time.perf_counter() - t0
     st1 = eq.linear_solver.stats
     lin = (st1["factor_time"] - st0["factor_time"]) + (st1["solve_time"] - st0["solve_time"])
@@ -83,6 +84,7 @@ def timed_solve(eq: EquilibriumSolver, state, lam: float) -> dict:
         "reason": rep.reason,
         "factorizations": int(st1["factorizations"] - st0["factorizations"]),
         "reused": int(st1.get("reused", 0) - st0.get("reused", 0)),
+        "modifications": int(st1.get("modifications", 0) - st0.get("modifications", 0)),
         "linear_iterations": int(st1["iterations"] - st0["iterations"]),
         "shifts": rep.shifts,
         "clipped": rep.clipped,
@@ -137,16 +139,24 @@ def run(args) -> dict:
     L2 = max(STEP, STEP * np.floor(0.6 * lam_crit / STEP))
     L1 = L2 - STEP
     out.update(L1=L1, L2=L2, first_break_linear_estimate=lam_crit)
-    state1 = initial_state(model)
-    if L1 > 0:
-        r1 = eq.solve(rep.state, L1)
-        if not r1.converged:
-            raise RuntimeError(f"solve to L1 failed: {r1.reason}")
-        state1 = r1.state
+    # reach L1 as `pldem run` would, in half steps: the runner keeps the factor and the
+    # load path, whose quadratic extrapolation is the start of the timed step
+    path = [t for t in (L1 - STEP, L1 - 0.5 * STEP, L1) if t > 1e-12]
+    runner = LoadHistoryRunner(
+        model, path, equilibrium=eq, fracture=FractureOptions(enabled=False)
+    )
+    t0 = time.perf_counter()
+    runner.run()
+    out["path_time"] = time.perf_counter() - t0
+    if runner.stopped_reason:
+        raise RuntimeError(f"solve to L1 failed: {runner.stopped_reason}")
+    state1 = runner.state
+    guess = runner.extrapolate(L2)
+    out["start"] = "extrapolated" if guess is not None else "consistent predictor"
     out["q_L1"] = stretch_q(model, state1) if L1 > 0 else 0.0
 
     # -- one load step L1 -> L2, each linear solver -----------------------------------------
-    def each_solver(start, label):
+    def each_solver(start, label, guess=None):
         """Time the same solve from ``start`` at L2 with every linear solver."""
         results, main_state = {}, None
         for name in solvers:
@@ -156,7 +166,7 @@ def run(args) -> dict:
             try:
                 e = eq if name == main else EquilibriumSolver(model, name)
                 e.pattern = pattern
-                res = timed_solve(e, start, L2)
+                res = timed_solve(e, start, L2, guess)
                 st = res.pop("_state")
                 if name == main:
                     main_state = st
@@ -166,7 +176,7 @@ def run(args) -> dict:
             print(f"[{built.name}] {label} {name}: {results[name]}", file=sys.stderr, flush=True)
         return results, main_state
 
-    steps, state2 = each_solver(state1, "step")
+    steps, state2 = each_solver(state1, "step", guess)
     out["step"] = steps
     if state2 is None or not steps[main].get("converged"):
         raise RuntimeError(f"load step with {main} did not converge: {steps[main]}")
@@ -221,7 +231,11 @@ def run(args) -> dict:
     if state3 is not None:
         out["contacts_reeq"] = int(state3.extra["response"].in_contact.sum())
         _, scale3 = residual_scale(model, state3)
-    problems = {"step": (state1, L2, state2, scale2)}
+    # the peers start where pldem's Newton does: the extrapolated guess, prescribed at L2
+    start1 = state1.copy()
+    if guess is not None:
+        start1.u = guess.copy()
+    problems = {"step": (start1, L2, state2, scale2)}
     if state3 is not None:
         problems["reeq"] = (trial, L2, state3, scale3)
 

@@ -12,7 +12,9 @@ below the first break, and measures
   factorisation / solve, factor nnz and GFLOP/s (flops = sum_j c_j^2 over the
   column counts of L);
 * one load step L1 -> L2 and one re-equilibration after removing the 20 most
-  stretched bonds of the L2 state, with pldem's Newton and each linear solver;
+  stretched bonds of the L2 state, with pldem's Newton and each linear solver; L1
+  is reached as ``pldem run`` reaches it (half steps, the factor kept), and every
+  method starts from the same point: the quadratic extrapolation of that path;
 * the same two problems (same particles, force law, start, residual tolerance)
   with LAMMPS (``lmp``: bond_style table, min_style cg and fire) and with pldem's
   dynamic relaxation (``pldem.dynamics.relax``), and how far their final
@@ -159,7 +161,7 @@ def size_table(res: dict, dgemm: float) -> str:
             if "factor_nnz" in c
             else "-",
         ),
-        ("load step L1 -> L2 (max stretch q at L2)", f"{res.get('L1', 0):.3g} -> {res.get('L2', 0):.3g} (q = {fmt(res.get('q_L2'), '.3f')})"),
+        ("load step L1 -> L2 (max stretch q at L2), start", f"{res.get('L1', 0):.3g} -> {res.get('L2', 0):.3g} (q = {fmt(res.get('q_L2'), '.3f')}), {res.get('start', 'consistent predictor')}"),
         ("peak RSS (whole worker) / after pldem", f"{fmt(res.get('rss_peak_mib'), '.0f')} MiB / {fmt(res.get('rss_pldem_mib'), '.0f')} MiB"),
     ]
     out = [f"### {res['name']} ({res['particles']:,} particles)\n", note, "| quantity | value |", "|---|---|"]
@@ -179,7 +181,8 @@ def size_table(res: dict, dgemm: float) -> str:
                 continue
             frac = r["outside_time"] / r["linear_time"] if r["linear_time"] > 0 else float("nan")
             note = (
-                f"{r['factorizations']} factorisations, {r['reused']} reused-factor PCG solves"
+                f"{r['factorizations']} factorisations, {r['reused']} reused-factor PCG solves "
+                f"({r['linear_iterations']} CG its), {r.get('modifications', 0)} factor up/downdates"
                 if name == "cholmod"
                 else f"{r['factorizations']} setups, {r['linear_iterations']} CG its"
                 if name == "amg"

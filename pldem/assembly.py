@@ -140,8 +140,8 @@ class TangentPattern:
     Built once per model from the *node* graph (pairs plus diagonal, ``2m + n``
     entries, one small sort) expanded analytically to degrees of freedom, so
     no sort over the ``4 m dim^2`` block entries is needed.  :meth:`assemble`
-    then costs two gathers for the off-diagonal blocks and ``dim^2``
-    ``bincount`` calls for the diagonal ones.
+    then costs one sparse product for the diagonal node blocks and one gather
+    (int32 indices) writing the values in CSC order.
 
     Parameters
     ----------
@@ -197,22 +197,42 @@ class TangentPattern:
             ok = s >= 0
             indices[s[ok]] = r[ok]
         self.indices = indices.astype(np.int32)
-        # scatter maps: destination slot and source index into the flattened blocks
-        s_ij, s_ji = slots(e_ij).reshape(-1), slots(e_ji).reshape(-1)
-        src = np.arange(m * dim * dim)
-        self._off_dst = np.concatenate([s_ij[s_ij >= 0], s_ji[s_ji >= 0]])
-        self._off_src = np.concatenate([src[s_ij >= 0], src[s_ji >= 0]])
+        # one gather builds the values: slot k takes ext[gather[k]] from
+        # ext = [-blocks.flat (off-diagonal), diagonal node blocks.flat, 0]; each
+        # off-diagonal slot has exactly one pair, diagonal blocks are sums over pairs
+        m_flat, n_flat = m * dim * dim, n * dim * dim
+        gather = np.full(self.nnz, m_flat + n_flat, dtype=np.int64)
+        src = np.arange(m_flat)
+        for e in (e_ij, e_ji):
+            s = slots(e).reshape(-1)
+            gather[s[s >= 0]] = src[s >= 0]
         s_d = slots(e_diag).reshape(-1)
-        self._diag_dst = s_d[s_d >= 0]
-        self._diag_src = np.flatnonzero(s_d >= 0)
+        gather[s_d[s_d >= 0]] = m_flat + np.flatnonzero(s_d >= 0)
+        index_type = np.int32 if m_flat + n_flat < 2**31 - 1 else np.int64
+        self._gather = gather.astype(index_type)
+        # node-pair incidence [n, m]: diagonal blocks = incidence @ blocks.reshape(m, dim^2)
+        self._incidence = sp.csr_matrix(
+            (np.ones(2 * m), (np.concatenate([pi, pj]), np.tile(np.arange(m), 2))), shape=(n, m)
+        )
         # diagonal slot of every free DOF (fragment rows, shifts)
         dd = slots(e_diag)[:, a, a]  # [n, dim]
         self.diag_slot = np.empty(nf, dtype=np.int64)
         okd = dd >= 0
         self.diag_slot[fi.reshape(n, dim)[okd]] = dd[okd]
         self.row_of_slot = indices
-        self.col_of_slot = np.repeat(np.arange(nf), np.diff(self.indptr))
-        self._pi, self._pj, self._n, self._dim = pi, pj, n, dim
+        self._indptr32 = self.indptr.astype(np.int32)
+        self._n, self._dim, self._m = n, dim, m
+        self._active_key: NDArray[np.bool_] | None = None
+        self._masked: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+
+    def _mask_for(self, active: NDArray[np.bool_]) -> NDArray[np.int64]:
+        """Slots coupling an inactive DOF (zeroed), cached until ``active`` changes."""
+        if self._active_key is None or not np.array_equal(active, self._active_key):
+            cols = np.repeat(np.arange(self.n), np.diff(self.indptr))
+            keep = active[self.row_of_slot] & active[cols]
+            self._masked = np.flatnonzero(~keep)
+            self._active_key = active.copy()
+        return self._masked
 
     def assemble(self, blocks: Array, active: NDArray[np.bool_] | None = None) -> sp.csc_matrix:
         """Assemble the free-free tangent from pair blocks [m, dim, dim].
@@ -225,19 +245,15 @@ class TangentPattern:
             Free DOFs that take part in the solve; inactive ones get identity
             rows and columns scaled to the mean diagonal.
         """
-        n, dim = self._n, self._dim
-        flat = blocks.reshape(-1)
-        data = np.zeros(self.nnz)
-        data[self._off_dst] = -flat[self._off_src]
-        bm = blocks.reshape(-1, dim * dim)
-        diag = np.empty((n, dim * dim))
-        for c in range(dim * dim):  # dim^2 <= 9 bincounts over pairs
-            diag[:, c] = np.bincount(self._pi, bm[:, c], n) + np.bincount(self._pj, bm[:, c], n)
-        data[self._diag_dst] = diag.reshape(-1)[self._diag_src]
+        dim2 = self._dim * self._dim
+        bm = blocks.reshape(self._m, dim2)
+        ext = np.empty(self._m * dim2 + self._n * dim2 + 1)
+        np.negative(bm.reshape(-1), out=ext[: self._m * dim2])
+        ext[self._m * dim2 : -1] = (self._incidence @ bm).reshape(-1)
+        ext[-1] = 0.0
+        data = np.take(ext, self._gather)
         if active is not None and not np.all(active):
-            data *= active[self.row_of_slot] & active[self.col_of_slot]
+            data[self._mask_for(active)] = 0.0
             scale = np.mean(data[self.diag_slot][active]) if np.any(active) else 1.0
             data[self.diag_slot[~active]] = scale
-        return sp.csc_matrix(
-            (data, self.indices, self.indptr.astype(np.int32)), shape=(self.n, self.n)
-        )
+        return sp.csc_matrix((data, self.indices, self._indptr32), shape=(self.n, self.n))

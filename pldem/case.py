@@ -655,6 +655,7 @@ def _sections(data: dict, text: str, source: str) -> Case:
         nw["max_line_search"],
         nw["tangent"],
         nw["inertia"],
+        nw["forcing"],
     )
     out = data["output"]
     return Case(

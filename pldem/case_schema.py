@@ -1124,6 +1124,13 @@ SCHEMA = Table(
                                     "count negative pivots of tangents that are not positive "
                                     "definite (history column negative_pivots)",
                                 ),
+                                "forcing": Key(
+                                    String(("adaptive", "exact")),
+                                    _NEWTON.forcing,
+                                    "",
+                                    "accuracy of each linear solve: inexact Newton "
+                                    "(Eisenstat-Walker) or the solver's best",
+                                ),
                             }
                         ),
                         {},

@@ -8,13 +8,16 @@ holding the :class:`~pldem.state.State` arrays ``u`` [n, dim], ``intact``
 :class:`~pldem.loading.Removal` field) and a JSON ``meta`` string with the
 scalars (load factor, step, energies, ``released``), the history rows so far,
 the VTU files written so far, the index of the next target load factor, the
-run status and a fingerprint of the model and load history.
+run status, a fingerprint of the model and load history, and the equilibrium
+solver's snapshot (``solver_*`` arrays: the matrix last factorised and the
+modifications since, from which the kept factor is rebuilt).
 
 A checkpoint is only ever taken at a state whose load factor is one of the
 targets (a *target boundary*).  There :class:`~pldem.loading.LoadHistoryRunner`
 carries nothing over from the previous step but the state itself (the
-cut-back increment restarts at every target), so a runner rebuilt from the
-checkpoint computes bit for bit what the uninterrupted runner would have.
+cut-back increment restarts at every target) and the solver's kept factor,
+which the snapshot rebuilds, so a runner rebuilt from the checkpoint computes
+bit for bit what the uninterrupted runner would have.
 Floats survive exactly: arrays as float64, scalars through JSON (``repr``).
 """
 
@@ -34,7 +37,7 @@ from .model import Model
 from .output import PvdEntry, atomic_path
 from .state import State
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 STATUSES = ("running", "interrupted", "finished", "stopped")
 
 
@@ -89,6 +92,10 @@ class Checkpoint:
     status : {"running", "interrupted", "finished", "stopped"}
     stopped_reason : str
         Why the solver gave up (status ``"stopped"``).
+    info : dict
+        Free-form provenance (pldem version, case file).
+    solver : dict of ndarray
+        :meth:`pldem.equilibrium.EquilibriumSolver.snapshot` at ``state``.
     """
 
     state: State
@@ -100,6 +107,7 @@ class Checkpoint:
     status: str = "running"
     stopped_reason: str = ""
     info: dict = field(default_factory=dict)
+    solver: dict = field(default_factory=dict)
 
 
 _REMOVAL_INT = ("step", "bond", "i", "j")
@@ -137,6 +145,8 @@ def save_checkpoint(path: str | os.PathLike, ck: Checkpoint) -> None:
         arrays[f"removal_{name}"] = np.array([getattr(r, name) for r in ck.removals], np.int64)
     for name in _REMOVAL_FLOAT:
         arrays[f"removal_{name}"] = np.array([getattr(r, name) for r in ck.removals], float)
+    for name, value in ck.solver.items():
+        arrays[f"solver_{name}"] = np.asarray(value)
     with atomic_path(path, suffix=".npz") as tmp:
         with open(tmp, "wb") as fh:  # a file object: np.savez would append ".npz" to a name
             np.savez(fh, **arrays)
@@ -187,6 +197,7 @@ def load_checkpoint(path: str | os.PathLike) -> Checkpoint:
         status=str(meta["status"]),
         stopped_reason=str(meta.get("stopped_reason", "")),
         info=dict(meta.get("info", {})),
+        solver={k[len("solver_") :]: v for k, v in data.items() if k.startswith("solver_")},
     )
 
 

@@ -544,11 +544,13 @@ class RelaxationSolver:
         self.model = model
         self.options = options or RelaxOptions()
         self.total_iterations = 0
-        # the runner resets its equilibrium solver's linear solver between targets
         self.linear_solver = _NoLinearSolver()
 
-    def solve(self, state: State, load_factor: float):
-        """Relax ``state`` at ``load_factor``; returns a :class:`pldem.equilibrium.NewtonReport`."""
+    def solve(self, state: State, load_factor: float, guess=None):
+        """Relax ``state`` at ``load_factor``; returns a :class:`pldem.equilibrium.NewtonReport`.
+
+        ``guess`` is ignored: relaxation starts from ``state``.
+        """
         from .equilibrium import NewtonReport  # keep dynamics importable without the solver
 
         new, info = relax(self.model, state, load_factor, options=self.options)
@@ -560,6 +562,13 @@ class RelaxationSolver:
             residuals=[info.residual],
             reason=info.reason,
         )
+
+    def snapshot(self) -> dict:
+        """Nothing is kept between solves."""
+        return {}
+
+    def restore(self, snapshot: dict) -> None:
+        """Nothing to rebuild."""
 
     def solve_opening(self, state: State, control, target: float):
         """Not available: dynamic relaxation follows the load factor only."""

@@ -87,6 +87,13 @@ class NewtonOptions:
         When an exact tangent is not positive definite, count its negative
         pivots (an extra LDL^T factorisation; Sylvester's law of inertia gives
         the number of negative eigenvalues) for the step diagnostics.
+    forcing : {"adaptive", "exact"}
+        Accuracy asked of each linear solve.  ``"adaptive"`` is inexact Newton
+        with Eisenstat and Walker's choice 2: the relative linear residual
+        ``eta_k = 0.9 (|r_k| / |r_k-1|)^2``, at most 0.1 and never tighter than
+        the Newton tolerance needs, so reused-factor and AMG solves stop early
+        far from equilibrium while convergence stays superlinear; ``"exact"``
+        asks every solve for the solver's best (Newton's quadratic rate).
     """
 
     rtol: float = 1e-8
@@ -95,10 +102,58 @@ class NewtonOptions:
     max_line_search: int = 30
     tangent: str = "exact"
     inertia: bool = False
+    forcing: str = "adaptive"
 
     def __post_init__(self) -> None:
         if self.tangent not in ("clipped", "exact"):
             raise ValueError(f"tangent must be 'clipped' or 'exact', got {self.tangent!r}")
+        if self.forcing not in ("adaptive", "exact"):
+            raise ValueError(f"forcing must be 'adaptive' or 'exact', got {self.forcing!r}")
+
+
+FORCING_MAX = 0.1
+"""Largest relative linear residual an adaptive Newton step accepts."""
+FORCING_FIRST = 1e-3
+"""Relative linear residual of the first solve of an increment (the predictor):
+near-linear steps then converge in one correction."""
+FORCING_GAMMA = 0.9
+"""Eisenstat-Walker choice 2 factor."""
+GUESS_MAX_ITERATIONS = 20
+"""Newton iterations allowed from an extrapolated guess before the caller falls back."""
+
+
+def forcing_term(
+    rnorm: float,
+    rnorm_prev: float | None,
+    eta_prev: float | None,
+    rhs_norm: float,
+    tol_abs: float,
+) -> float:
+    """Relative linear residual for the next Newton solve (Eisenstat-Walker choice 2).
+
+    Parameters
+    ----------
+    rnorm, rnorm_prev : float
+        Residual norms (N) now and at the previous iteration (None at the first).
+    eta_prev : float or None
+        The previous forcing term.
+    rhs_norm : float
+        Norm of the right-hand side about to be solved (N).
+    tol_abs : float
+        Residual norm at which Newton stops (N): asking the linear solve for
+        much less than that is over-solving.
+    """
+    if rnorm_prev is None or eta_prev is None or rnorm_prev <= 0.0:
+        eta = FORCING_FIRST
+    else:
+        eta = FORCING_GAMMA * (rnorm / rnorm_prev) ** 2
+        floor = FORCING_GAMMA * eta_prev**2
+        if floor > 0.1:  # safeguard against a sudden drop of eta (EW 1996)
+            eta = max(eta, floor)
+        eta = min(eta, FORCING_MAX)
+    if rhs_norm > 0.0:
+        eta = max(eta, 0.1 * tol_abs / rhs_norm)
+    return float(min(eta, FORCING_MAX))
 
 
 @dataclass
@@ -122,16 +177,23 @@ class EquilibriumBackend(Protocol):
 
     :class:`EquilibriumSolver` (Newton) and
     :class:`pldem.dynamics.RelaxationSolver` (dynamic relaxation) implement it.
-    ``linear_solver.reset()`` is called at every load target.
+    What a solver keeps between solves (a factor) is saved by :meth:`snapshot`
+    with every checkpoint and rebuilt by :meth:`restore` on resume.
     """
 
     linear_solver: LinearSolver
 
-    def solve(self, state: State, load_factor: float) -> NewtonReport: ...
+    def solve(
+        self, state: State, load_factor: float, guess: NDArray | None = None
+    ) -> NewtonReport: ...
 
     def solve_opening(
         self, state: State, control: OpeningControl, opening: float
     ) -> NewtonReport: ...
+
+    def snapshot(self) -> dict[str, NDArray]: ...
+
+    def restore(self, snapshot: dict[str, NDArray]) -> None: ...
 
 
 class EquilibriumSolver:
@@ -158,6 +220,10 @@ class EquilibriumSolver:
         self._near_nullspace: Array | None = None
         self._fallback = SuperLUSolver()
         self.total_iterations = 0
+        # bond and DOF states of the matrix the linear solver last factorised, so that
+        # bonds broken since can be downdated out of its kept factor
+        self._factor_intact: NDArray[np.bool_] | None = None
+        self._factor_active: NDArray[np.bool_] | None = None
 
     # -- pieces -----------------------------------------------------------------
     def near_nullspace(self) -> Array:
@@ -172,10 +238,15 @@ class EquilibriumSolver:
         """Free DOFs [f] that belong to active (not free-fragment) particles."""
         return np.repeat(state.active, self.model.dim)[self.model.layout.free]
 
-    def linear_solve(self, A: sp.csc_matrix, b: Array, report: NewtonReport) -> Array:
-        """Solve ``A x = b`` with the documented fallback for indefinite tangents."""
+    def linear_solve(
+        self, A: sp.csc_matrix, b: Array, report: NewtonReport, rtol: float | None = None
+    ) -> Array:
+        """Solve ``A x = b`` with the documented fallback for indefinite tangents.
+
+        ``rtol`` is the relative residual asked of the linear solver (None: its best).
+        """
         try:
-            return self.linear_solver(A, b, self.near_nullspace())
+            return self.linear_solver(A, b, self.near_nullspace(), rtol)
         except LinearSolveError as first:
             diag = A.diagonal()
             scale = np.where(diag > 0, diag, np.max(np.abs(diag)) or 1.0)
@@ -185,7 +256,7 @@ class EquilibriumSolver:
                 shifted.sort_indices()
                 try:
                     if shifted.nnz == A.nnz:
-                        return self.linear_solver(shifted, b, self.near_nullspace())
+                        return self.linear_solver(shifted, b, self.near_nullspace(), rtol)
                     return self._fallback(shifted, b)
                 except LinearSolveError:
                     continue
@@ -193,23 +264,129 @@ class EquilibriumSolver:
             return self._fallback(A, b)
 
     def tangent_solve(
-        self, resp, blocks: Array, active: NDArray[np.bool_], rhs: Array, report: NewtonReport
+        self,
+        resp,
+        blocks: Array,
+        state: State,
+        rhs: Array,
+        report: NewtonReport,
+        rtol: float | None = None,
     ) -> Array:
-        """Solve with the tangent of ``blocks``; an exact tangent that does not
+        """Solve with the tangent of ``blocks`` at ``state``; an exact tangent that does not
         factorise is replaced by the paper's clipped one before any shift."""
+        active = self.active_dofs(state)
+        before = self.linear_solver.stats.get("factorizations", 0)
         A = self.pattern.assemble(blocks, active)
-        if np.all(resp.K >= 0):
-            return self.linear_solve(A, rhs, report)
         try:
-            return self.linear_solver(A, rhs, self.near_nullspace())
-        except NotPositiveDefiniteError:
-            report.clipped += 1
-            if self.options.inertia:
-                report.negative_pivots = max(report.negative_pivots, negative_pivots(A))
-            clipped = replace(resp, K=np.maximum(resp.K, 0.0))
-            return self.linear_solve(
-                self.pattern.assemble(pair_blocks(clipped), active), rhs, report
+            if np.all(resp.K >= 0):
+                return self.linear_solve(A, rhs, report, rtol)
+            try:
+                return self.linear_solver(A, rhs, self.near_nullspace(), rtol)
+            except NotPositiveDefiniteError:
+                report.clipped += 1
+                if self.options.inertia:
+                    report.negative_pivots = max(report.negative_pivots, negative_pivots(A))
+                clipped = replace(resp, K=np.maximum(resp.K, 0.0))
+                return self.linear_solve(
+                    self.pattern.assemble(pair_blocks(clipped), active), rhs, report, rtol
+                )
+        finally:
+            if self.linear_solver.stats.get("factorizations", 0) != before:
+                self._factor_intact = state.intact.copy()
+                self._factor_active = state.active.copy()
+
+    def removal_factors(self, u: Array, bonds: NDArray[np.int64]) -> tuple[Array, Array]:
+        """Low-rank factors of the tangent of ``bonds`` at ``u``: ``k = C+ C+^T - C- C-^T``.
+
+        Each bond block ``K p p^T + F/r (I - p p^T)`` [dim, dim] is split by its
+        eigenvalues; a positive one ``w`` along ``v`` gives the column
+        ``sqrt(w) (e_j - e_i) (x) v`` of ``C+``, a negative one a column of
+        ``C-``.  Returns two CSC matrices [f, k+] and [f, k-].
+        """
+        from . import pair_laws as pl
+
+        model = self.model
+        dim, fi, nf = model.dim, model.layout.free_index, model.layout.free.size
+        c, law = model.constants, model.law
+        i, j = model.pairs.i[bonds], model.pairs.j[bonds]
+        d0 = c.offset[bonds]
+        du = u[j] - u[i]
+        d = d0 + du
+        r = np.sqrt(np.einsum("kd,kd->k", d, d))
+        L = model.pairs.length[bonds]
+        e = np.einsum("kd,kd->k", 2.0 * d0 + du, du) / (r + L)
+        sb = e + L - c.r0[bonds]
+        K = pl.lj_stiffness(sb, c.R[bonds], law.K0, law.n)
+        F = pl.lj_force(sb, c.R[bonds], law.K0, law.n, e)
+        p = d / r[:, None]
+        ppT = p[:, :, None] * p[:, None, :]
+        blocks = K[:, None, None] * ppT + (F / r)[:, None, None] * (np.eye(dim)[None] - ppT)
+        w, V = np.linalg.eigh(blocks)  # [k, dim], [k, dim(component), dim(mode)]
+        mats = []
+        for sign in (1.0, -1.0):
+            keep = sign * w > 0  # [k, dim]
+            bond_idx, mode = np.nonzero(keep)
+            col_vec = np.sqrt(sign * w[bond_idx, mode])[:, None] * V[bond_idx, :, mode]
+            ncol = bond_idx.size
+            rows, cols, vals = [], [], []
+            for node, sgn in ((j, 1.0), (i, -1.0)):
+                dof = fi[node[bond_idx][:, None] * dim + np.arange(dim)[None, :]]  # [ncol, dim]
+                ok = dof >= 0
+                rows.append(dof[ok])
+                cols.append(np.broadcast_to(np.arange(ncol)[:, None], dof.shape)[ok])
+                vals.append(sgn * col_vec[ok])
+            C = sp.csc_matrix(
+                (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                shape=(nf, ncol),
             )
+            C.sum_duplicates()
+            C.sort_indices()
+            mats.append(C)
+        return mats[0], mats[1]
+
+    def _downdate_broken(self, state: State) -> None:
+        """Take the bonds broken since the last factorisation out of the kept factor.
+
+        The tangent then differs from the factored one only by the (small)
+        changes of the remaining bonds, so the reused-factor CG still converges
+        in a few iterations instead of forcing a refactorisation.  When
+        fragments were deactivated meanwhile (identity rows), or the solver
+        keeps no modifiable factor, nothing is done.
+        """
+        if self._factor_intact is None or self._factor_intact.shape != state.intact.shape:
+            return
+        gone = np.flatnonzero(self._factor_intact & ~state.intact)
+        if gone.size == 0:
+            return
+        self._factor_intact = self._factor_intact & state.intact
+        if not np.array_equal(self._factor_active, state.active):
+            return
+        plus, minus = self.removal_factors(state.u, gone)
+        # removing k = C+ C+^T - C- C-^T: add C- C-^T first so the matrix stays positive definite
+        if self.linear_solver.modify(minus, subtract=False):
+            self.linear_solver.modify(plus, subtract=True)
+
+    def snapshot(self) -> dict[str, Array]:
+        """What a resumed run needs to continue with the same kept factor (arrays)."""
+        snap = {f"ls_{k}": v for k, v in self.linear_solver.snapshot().items()}
+        if snap and self._factor_intact is not None:
+            snap["factor_intact"] = self._factor_intact.copy()
+            snap["factor_active"] = self._factor_active.copy()
+        return snap
+
+    def restore(self, snapshot: dict[str, Array]) -> None:
+        """Rebuild the kept factor from :meth:`snapshot` (an empty dict forgets it)."""
+        pat = self.pattern
+        empty = sp.csc_matrix(
+            (np.zeros(pat.nnz), pat.indices, pat.indptr.astype(np.int32)), shape=(pat.n, pat.n)
+        )
+        ls = {k[3:]: v for k, v in snapshot.items() if k.startswith("ls_")}
+        self.linear_solver.restore(ls, empty)
+        self._factor_intact = None
+        self._factor_active = None
+        if "factor_intact" in snapshot:
+            self._factor_intact = np.asarray(snapshot["factor_intact"], bool).copy()
+            self._factor_active = np.asarray(snapshot["factor_active"], bool).copy()
 
     def _energy_floor(self, intact: NDArray[np.bool_]) -> float:
         """Sum of the well depths of intact bonds (N mm): the scale of energy round-off."""
@@ -232,8 +409,23 @@ class EquilibriumSolver:
         return bool(np.all(s[relevant] > 0))
 
     # -- Newton -----------------------------------------------------------------
-    def solve(self, state: State, load_factor: float) -> NewtonReport:
-        """Equilibrate ``state`` at ``load_factor``; returns a report with the new state."""
+    def solve(self, state: State, load_factor: float, guess: Array | None = None) -> NewtonReport:
+        """Equilibrate ``state`` at ``load_factor``; returns a report with the new state.
+
+        ``guess`` [n, dim] (mm), e.g. extrapolated along the load path, replaces
+        the consistent predictor as the first iterate; its prescribed
+        components are set to their values at ``load_factor``.  A guess that
+        puts a pair at ``s <= 0`` is ignored.
+        """
+        if guess is not None:
+            lay = self.model.layout
+            g = np.array(guess, dtype=float).reshape(-1)
+            g[lay.prescribed] = self.model.prescribed_displacement(load_factor)
+            g = g.reshape(state.u.shape)
+            if self.feasible(g, state.intact):
+                # a guess that needs many iterations is worse than the predictor: give up early
+                cap = min(self.options.max_iterations, GUESS_MAX_ITERATIONS)
+                return self._newton(replace(state.copy(), u=g), load_factor, max_iterations=cap)
         return self._newton(state, load_factor=load_factor)
 
     def solve_opening(self, state: State, control: OpeningControl, opening: float) -> NewtonReport:
@@ -253,8 +445,10 @@ class EquilibriumSolver:
         load_factor: float | None = None,
         control: OpeningControl | None = None,
         opening: float | None = None,
+        max_iterations: int | None = None,
     ) -> NewtonReport:
         model, opts = self.model, self.options
+        max_iterations = opts.max_iterations if max_iterations is None else max_iterations
         lay = model.layout
         new = state.copy()
         u = new.u.reshape(-1)  # view: updates go into new.u
@@ -271,10 +465,14 @@ class EquilibriumSolver:
             c_free, c_pres = c_full[lay.free], float(c_full[lay.prescribed] @ ubar)
             w_scale = max(abs(opening), model.particles.spacing * model.law.critical_strain)
 
+        self._downdate_broken(new)
         resp = pair_response(model, new.u, new.intact, clip)
         blocks = pair_blocks(resp)
         f = internal_force(model, resp)
         du_c = np.zeros(lay.prescribed.size)
+        adaptive = opts.forcing == "adaptive" and control is None
+        rnorm_prev: float | None = None
+        eta: float | None = None
         if control is None:
             du_c = model.prescribed_displacement(load_factor) - u[lay.prescribed]
         u_scale_floor = model.particles.spacing * model.law.critical_strain
@@ -297,9 +495,9 @@ class EquilibriumSolver:
                 if rnorm <= opts.rtol * scale and increment <= opts.utol and gap_ok:
                     report.converged = True
                     break
-                if report.iterations >= opts.max_iterations:
+                if report.iterations >= max_iterations:
                     report.reason = (
-                        f"no convergence in {opts.max_iterations} Newton iterations "
+                        f"no convergence in {max_iterations} Newton iterations "
                         f"(residual {rnorm / scale:.2e})"
                     )
                     return report
@@ -310,14 +508,21 @@ class EquilibriumSolver:
             else:
                 rhs = -r_free
             rhs[~active] = 0.0
+            lin_rtol = None
+            if adaptive:
+                eta = forcing_term(
+                    rnorm, rnorm_prev, eta, float(np.linalg.norm(rhs)), opts.rtol * scale
+                )
+                lin_rtol = eta
+            rnorm_prev = rnorm
             try:
-                du_f = self.tangent_solve(resp, blocks, active, rhs, report)
+                du_f = self.tangent_solve(resp, blocks, new, rhs, report, lin_rtol)
                 dlam = 0.0
                 if control is not None:
                     # bordering: du_f = a + b dlam, with b the response to a unit load factor
                     rhs_b = -apply_blocks(model, blocks, v_bar)[lay.free]
                     rhs_b[~active] = 0.0
-                    b = self.tangent_solve(resp, blocks, active, rhs_b, report)
+                    b = self.tangent_solve(resp, blocks, new, rhs_b, report)
                     denom = float(c_free @ b) + c_pres
                     if abs(denom) < 1e-300:
                         report.reason = "the controlled opening does not respond to the load"

@@ -96,7 +96,12 @@ def _warn_fallback(reason: str) -> None:
 
 
 class LinearSolver:
-    """Base class: a callable ``solve(A, b, near_nullspace=None) -> x`` with ``stats``."""
+    """Base class: a callable ``solve(A, b, near_nullspace=None, rtol=None) -> x`` with ``stats``.
+
+    ``rtol`` is the relative residual ``|A x - b| <= rtol |b|`` the caller needs
+    (an inexact Newton method asks for little far from the solution); ``None``
+    asks for the solver's best.  Direct solvers ignore it.
+    """
 
     name = "base"
 
@@ -109,7 +114,13 @@ class LinearSolver:
             "solve_time": 0.0,
         }
 
-    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+    def __call__(
+        self,
+        A: sp.spmatrix,
+        b: Array,
+        near_nullspace: Array | None = None,
+        rtol: float | None = None,
+    ) -> Array:
         raise NotImplementedError
 
     def describe(self) -> str:
@@ -117,11 +128,27 @@ class LinearSolver:
         return self.name
 
     def reset(self) -> None:
-        """Forget what is reused between calls (factors, hierarchies), keeping the analysis.
+        """Forget what is reused between calls (factors, hierarchies), keeping the analysis."""
 
-        Called by the load loop at every target so that a resumed run computes
-        bit for bit what the uninterrupted run computed.
+    def modify(self, C: sp.csc_matrix, subtract: bool) -> bool:
+        """Change the reused factor to that of ``A + C C^T`` (``A - C C^T`` with ``subtract``).
+
+        ``C`` [f, k] is sparse.  Returns whether the solver did it; solvers
+        without a modifiable factor return False and keep what they have.
         """
+        return False
+
+    def snapshot(self) -> dict[str, Array]:
+        """Arrays from which :meth:`restore` rebuilds what is reused, bit for bit.
+
+        A checkpoint stores them so that a resumed run computes what the
+        uninterrupted one did; empty when nothing is reused between calls.
+        """
+        return {}
+
+    def restore(self, snapshot: dict[str, Array], pattern: sp.csc_matrix) -> None:
+        """Rebuild from :meth:`snapshot`; ``pattern`` gives the matrix structure."""
+        self.reset()
 
 
 def preconditioned_cg(
@@ -166,16 +193,25 @@ class CholmodSolver(LinearSolver):
         Fill-reducing ordering (``"nesdis"``: CHOLMOD's nested dissection on METIS).
     mode : {"supernodal", "simplicial", "auto"}
     reuse : bool
-        Before refactorising, try conjugate gradients preconditioned by the last
-        factor (tangents change little between Newton iterations and bond
-        removals); refactorise only when that stops paying, i.e. when CG would
-        need more iterations than a factorisation costs in solves.
+        Solve by conjugate gradients preconditioned by the factor of an earlier
+        matrix (tangents change little between Newton iterations, load steps
+        and bond removals) and refactorise only when that stops paying: when CG
+        does not reach the requested tolerance within ``reuse_max_iterations``.
     reuse_rtol : float
-        Relative residual at which a reused-factor CG solve is accepted.
+        Relative residual of a reused-factor solve when the caller asks for
+        none (``rtol=None``); also the floor of what a caller may ask.
     reuse_max_iterations : int
         CG iterations allowed on the old factor before refactorising (a
         supernodal factorisation of a 2D lattice costs about 25 solves, so 12
         keeps a failed attempt cheaper than the factorisation it tries to save).
+
+    The factor is kept across calls until CG on it fails; :meth:`modify`
+    updates or downdates it in place when bonds break (a rank-``dim`` change
+    per bond), on a simplicial copy so that the supernodal analysis stays for
+    the next refactorisation.  Every decision depends on iteration counts, not
+    on timings, so runs are deterministic, and :meth:`snapshot` (the matrix
+    last factorised plus the modifications since) lets a resumed run rebuild
+    the same factor.
 
     Triangular solves (and the reused-factor CG built on them) run on one BLAS
     thread: they are memory-bound, and on a loaded machine thread contention
@@ -191,17 +227,17 @@ class CholmodSolver(LinearSolver):
         reuse: bool = True,
         reuse_rtol: float = 1e-11,
         reuse_max_iterations: int = 12,
+        refresh_iterations: int = 6,
     ) -> None:
         super().__init__()
         self.reuse = bool(reuse)
+        self.refresh_iterations = int(refresh_iterations)
+        self._stale = False
         self.reuse_rtol = float(reuse_rtol)
         self.reuse_max_iterations = int(reuse_max_iterations)
-        self._last_factor_time = 0.0
-        self._last_solve_time = 0.0
-        self._failures = 0
-        self._skip = 0
         self.stats["reused"] = 0
         self.stats["analyses"] = 0
+        self.stats["modifications"] = 0
         from sksparse import cholmod
 
         choices = ("natural", "amd", "metis", "nesdis", "colamd", "default", "best")
@@ -212,9 +248,11 @@ class CholmodSolver(LinearSolver):
         self._cholmod = cholmod
         self.ordering = ordering
         self.mode = mode
-        self._factor = None
+        self._analysis = None  # symbolic analysis; its numeric part is refactorised in place
         self._pattern: tuple[Array, Array] | None = None
-        self.factor = None  # last numeric factor, for reuse by callers
+        self.factor = None  # the factor in use (a modified copy after modify())
+        self._source: Array | None = None  # values of the matrix last factorised
+        self._mods: list[tuple[sp.csc_matrix, bool]] = []
 
     def _same_pattern(self, A: sp.csc_matrix) -> bool:
         if self._pattern is None:
@@ -231,70 +269,139 @@ class CholmodSolver(LinearSolver):
         """Numeric factorisation of ``A`` (analysing its pattern if new); returns the factor."""
         A = sp.csc_matrix(A)
         t0 = time.perf_counter()
+        self.factor, self._source, self._mods, self._stale = None, None, [], False
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", self._cholmod.CholmodTypeConversionWarning)
             if not self._same_pattern(A):
-                self._factor = self._cholmod.analyze(
+                self._analysis = self._cholmod.analyze(
                     A, mode=self.mode, ordering_method=self.ordering
                 )
                 self._pattern = (A.indptr.copy(), A.indices.copy())
                 self.stats["analyses"] += 1
             try:
-                self._factor.cholesky_inplace(A)
+                self._analysis.cholesky_inplace(A)
             except self._cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefiniteError(str(exc)) from exc
         self.stats["factorizations"] += 1
-        self._last_factor_time = time.perf_counter() - t0
-        self.stats["factor_time"] += self._last_factor_time
-        self.factor = self._factor
-        return self._factor
+        self.stats["factor_time"] += time.perf_counter() - t0
+        self.factor = self._analysis
+        self._source = A.data.copy()
+        return self.factor
 
-    def _try_reuse(self, A: sp.csc_matrix, b: Array) -> Array | None:
-        """CG preconditioned by the last factor; None when it does not pay.
+    def modify(self, C: sp.csc_matrix, subtract: bool) -> bool:
+        """Rank-k update (``subtract=False``) or downdate of the kept factor; see the base class.
 
-        The budget ``reuse_max_iterations`` is fixed (not timed) so that runs are
-        deterministic; after a failed attempt the next ones are skipped (1, 2, 4,
-        ... up to 8 calls) so that far-from-converged Newton steps, whose
-        tangents change too much, do not pay for hopeless attempts.
+        Returns False, and forgets the factor, when there is none or the
+        modified matrix is not positive definite.
         """
+        if self.factor is None or C.shape[1] == 0:
+            return self.factor is not None
+        C = sp.csc_matrix(C)
+        t0 = time.perf_counter()
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                if self.factor is self._analysis:  # keep the supernodal analysis intact
+                    self.factor = self._analysis.copy()
+                self.factor.update_inplace(C, subtract=subtract)
+            ok = bool(np.all(self.factor.D() > 0))
+        except self._cholmod.CholmodError:
+            ok = False
+        self.stats["factor_time"] += time.perf_counter() - t0
+        if not ok:
+            self.reset()
+            return False
+        self._mods.append((C.copy(), bool(subtract)))
+        self.stats["modifications"] += 1
+        return True
+
+    def _try_reuse(self, A: sp.csc_matrix, b: Array, rtol: float | None) -> Array | None:
+        """CG preconditioned by the kept factor; None when it does not reach ``rtol`` in budget."""
         if not (self.reuse and self.factor is not None and self._same_pattern(A)):
             return None
-        if self._skip > 0:
-            self._skip -= 1
+        if self._stale:
             return None
+        tol = self.reuse_rtol if rtol is None else max(float(rtol), self.reuse_rtol)
         t0 = time.perf_counter()
         with blas_threads(1):
             x, its, ok = preconditioned_cg(
-                A, b, self.factor.solve_A, self.reuse_rtol, self.reuse_max_iterations
+                A, b, self.factor.solve_A, tol, self.reuse_max_iterations
             )
         self.stats["solve_time"] += time.perf_counter() - t0
         self.stats["iterations"] += its
-        if ok:
-            self._failures = 0
-            self.stats["reused"] += 1
-            self.stats["solves"] += 1
-            return x
-        self._failures += 1
-        self._skip = min(2 ** (self._failures - 1), 8)
-        return None
+        if not ok:
+            return None
+        # converged, but slowly: the factor is going stale; refactorise at the next call
+        self._stale = its > self.refresh_iterations
+        self.stats["reused"] += 1
+        self.stats["solves"] += 1
+        return x
 
     def reset(self) -> None:
-        self.factor = None
-        self._failures = 0
-        self._skip = 0
+        self.factor, self._source, self._mods, self._stale = None, None, [], False
 
-    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+    def snapshot(self) -> dict[str, Array]:
+        if self.factor is None or self._source is None:
+            return {}
+        snap: dict[str, Array] = {"source": self._source.copy(), "stale": np.array(self._stale)}
+        if self._mods:
+            snap["mod_subtract"] = np.array([sub for _, sub in self._mods], dtype=bool)
+            snap["mod_columns"] = np.array([C.shape[1] for C, _ in self._mods], dtype=np.int64)
+            offsets = np.cumsum([0] + [C.nnz for C, _ in self._mods])
+            snap["mod_indptr"] = np.concatenate(
+                [C.indptr[1:] + off for (C, _), off in zip(self._mods, offsets)]
+            ).astype(np.int64)
+            snap["mod_indices"] = np.concatenate([C.indices for C, _ in self._mods])
+            snap["mod_data"] = np.concatenate([C.data for C, _ in self._mods])
+        return snap
+
+    def restore(self, snapshot: dict[str, Array], pattern: sp.csc_matrix) -> None:
+        self.reset()
+        if "source" not in snapshot:
+            return
+        A = sp.csc_matrix(
+            (np.asarray(snapshot["source"], float), pattern.indices, pattern.indptr),
+            shape=pattern.shape,
+        )
+        self.factorize(A)
+        self.stats["factorizations"] -= 1  # a rebuild, not work of the run
+        stale = bool(snapshot.get("stale", False))
+        if "mod_subtract" not in snapshot:
+            self._stale = stale
+            return
+        indptr_all, indices, data = (
+            snapshot["mod_indptr"],
+            snapshot["mod_indices"],
+            snapshot["mod_data"],
+        )
+        col, start = 0, 0
+        for sub, k in zip(snapshot["mod_subtract"], snapshot["mod_columns"]):
+            ends = indptr_all[col : col + k]
+            lo, hi = start, int(ends[-1]) if k else start
+            ptr = np.concatenate([[0], ends - start]).astype(np.int64)
+            C = sp.csc_matrix((data[lo:hi], indices[lo:hi], ptr), shape=(pattern.shape[0], k))
+            self.modify(C, bool(sub))
+            self.stats["modifications"] -= 1
+            col, start = col + k, hi
+        self._stale = stale
+
+    def __call__(
+        self,
+        A: sp.spmatrix,
+        b: Array,
+        near_nullspace: Array | None = None,
+        rtol: float | None = None,
+    ) -> Array:
         A = sp.csc_matrix(A)
-        x = self._try_reuse(A, b)
+        x = self._try_reuse(A, b, rtol)
         if x is not None:
             return x
         factor = self.factorize(A)
         t0 = time.perf_counter()
         with blas_threads(1):
             x = factor.solve_A(b)
-        self._last_solve_time = time.perf_counter() - t0
         self.stats["solves"] += 1
-        self.stats["solve_time"] += self._last_solve_time
+        self.stats["solve_time"] += time.perf_counter() - t0
         return np.asarray(x).ravel()
 
     def describe(self) -> str:
@@ -313,7 +420,13 @@ class SuperLUSolver(LinearSolver):
             raise ValueError(f"splu permc_spec {permc_spec!r} unknown; choose one of {choices}")
         self.permc_spec = permc_spec
 
-    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+    def __call__(
+        self,
+        A: sp.spmatrix,
+        b: Array,
+        near_nullspace: Array | None = None,
+        rtol: float | None = None,
+    ) -> Array:
         t0 = time.perf_counter()
         try:
             lu = spla.splu(sp.csc_matrix(A), permc_spec=self.permc_spec)
@@ -336,7 +449,8 @@ class AMGSolver(LinearSolver):
     Parameters
     ----------
     tol : float
-        Relative residual tolerance of CG.
+        Relative residual tolerance of CG when the caller asks for none
+        (``rtol=None``), and the floor of what a caller may ask.
     maxiter : int
         CG iteration limit; exceeding it raises :class:`LinearSolveError`.
     rebuild_every : int
@@ -357,8 +471,15 @@ class AMGSolver(LinearSolver):
         self.rebuild_every = max(1, int(rebuild_every))
         self._ml = None
         self._age = 0
+        self._source: tuple[Array, Array] | None = None  # (values, near-nullspace) of _ml
 
-    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+    def __call__(
+        self,
+        A: sp.spmatrix,
+        b: Array,
+        near_nullspace: Array | None = None,
+        rtol: float | None = None,
+    ) -> Array:
         import pyamg
 
         A = sp.csr_matrix(A)
@@ -368,6 +489,8 @@ class AMGSolver(LinearSolver):
             B = near_nullspace if near_nullspace is not None else np.ones((A.shape[0], 1))
             self._ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="symmetric")
             self._age = 0
+            if self.rebuild_every > 1:  # a kept hierarchy must be rebuildable on resume
+                self._source = (A.tocsc().data.copy(), np.asarray(B, float).copy())
             self.stats["factorizations"] += 1
         self._age += 1
         t1 = time.perf_counter()
@@ -375,7 +498,8 @@ class AMGSolver(LinearSolver):
         # our CG, not scipy's: it stops at negative curvature, so an indefinite exact
         # tangent is reported at once (and replaced by the clipped one) instead of
         # iterating to maxiter
-        x, its, ok = preconditioned_cg(A, b, M.matvec, self.tol, self.maxiter)
+        tol = self.tol if rtol is None else max(float(rtol), self.tol)
+        x, its, ok = preconditioned_cg(A, b, M.matvec, tol, self.maxiter)
         self.stats["factor_time"] += t1 - t0
         self.stats["solve_time"] += time.perf_counter() - t1
         self.stats["solves"] += 1
@@ -385,6 +509,28 @@ class AMGSolver(LinearSolver):
         if not ok or not np.all(np.isfinite(x)):
             raise LinearSolveError(f"AMG-CG did not converge in {its} iterations")
         return x
+
+    def reset(self) -> None:
+        self._ml, self._age, self._source = None, 0, None
+
+    def snapshot(self) -> dict[str, Array]:
+        if self._ml is None or self._source is None or self._age >= self.rebuild_every:
+            return {}
+        values, B = self._source
+        return {"source": values.copy(), "near_nullspace": B.copy(), "age": np.array(self._age)}
+
+    def restore(self, snapshot: dict[str, Array], pattern: sp.csc_matrix) -> None:
+        import pyamg
+
+        self.reset()
+        if "source" not in snapshot:
+            return
+        values = np.asarray(snapshot["source"], float)
+        A = sp.csc_matrix((values, pattern.indices, pattern.indptr), shape=pattern.shape)
+        B = np.asarray(snapshot["near_nullspace"], float)
+        self._ml = pyamg.smoothed_aggregation_solver(A.tocsr(), B=B, symmetry="symmetric")
+        self._source = (values.copy(), B)
+        self._age = int(snapshot["age"])
 
     def describe(self) -> str:
         return f"amg (smoothed aggregation + CG, tol {self.tol:g})"
@@ -409,13 +555,19 @@ class _AutoFallback(LinearSolver):
         self._amg: AMGSolver | None = None
         self.stats = self._lu.stats
 
-    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+    def __call__(
+        self,
+        A: sp.spmatrix,
+        b: Array,
+        near_nullspace: Array | None = None,
+        rtol: float | None = None,
+    ) -> Array:
         if A.shape[0] <= self.amg_above:
             return self._lu(A, b)
         if self._amg is None:
             self._amg = AMGSolver()
             self.stats = self._amg.stats
-        return self._amg(A, b, near_nullspace)
+        return self._amg(A, b, near_nullspace, rtol)
 
     def describe(self) -> str:
         return f"auto fallback (splu up to {self.amg_above} unknowns, amg above)"

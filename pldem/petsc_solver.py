@@ -277,7 +277,13 @@ class PetscSolver(LinearSolver):
         return self._mat
 
     # -- LinearSolver interface ---------------------------------------------------
-    def __call__(self, A: sp.spmatrix, b: Array, near_nullspace: Array | None = None) -> Array:
+    def __call__(
+        self,
+        A: sp.spmatrix,
+        b: Array,
+        near_nullspace: Array | None = None,
+        rtol: float | None = None,
+    ) -> Array:
         if self.comm.getSize() != 1:
             raise LinearSolveError("a scipy matrix is a serial system: use COMM_SELF")
         mat = self._serial_matrix(A)
@@ -294,4 +300,3 @@ class PetscSolver(LinearSolver):
         if self.direct:
             return f"petsc ({self.ksp_type} + {self.factor_solver} {self.pc_type})"
         return f"petsc ({self.ksp_type} + {self.pc_type}, rtol {self.rtol:g})"
-

@@ -22,7 +22,7 @@ import sys
 import threading
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -205,8 +205,8 @@ class ObservedSolver(EquilibriumSolver):
         super().__init__(*args, **kw)
         self.on_solve = on_solve
 
-    def solve(self, state: State, load_factor: float) -> NewtonReport:
-        report = super().solve(state, load_factor)
+    def solve(self, state: State, load_factor: float, guess=None) -> NewtonReport:
+        report = super().solve(state, load_factor, guess)
         if self.on_solve is not None:
             self.on_solve(report)
         return report
@@ -221,6 +221,7 @@ class ResumePoint:
     n_removals: int
     n_vtu: int
     next_target: int
+    solver: dict = field(default_factory=dict)
 
 
 class RunSession:
@@ -278,6 +279,7 @@ class RunSession:
                 len(self.runner.removals),
                 len(self.vtu),
                 self.next_target(self.runner.progress(state)),
+                self.runner.snapshot(),
             )
 
     def checkpoint(self, status: str, reason: str = "") -> Checkpoint:
@@ -293,6 +295,7 @@ class RunSession:
             status=status,
             stopped_reason=reason,
             info={"pldem": __version__, "case": self.job.case.source},
+            solver=rp.solver,
         )
 
     # -- writes ---------------------------------------------------------------
@@ -388,12 +391,15 @@ class RunSession:
             progress.solve(rep.iterations, rep.residuals[-1] if rep.residuals else None)
 
         eq = ObservedSolver(self.model, s.linear_solver, s.newton, on_solve=on_solve)
-        return s.make_runner(
+        runner = s.make_runner(
             self.targets,
             equilibrium=eq,
             state=ck.state if ck else None,
             removals=ck.removals if ck else None,
         )
+        if ck is not None:
+            runner.restore(ck.solver)  # the factor and load path the uninterrupted run had
+        return runner
 
     def start(self) -> None:
         ck = self.job.checkpoint

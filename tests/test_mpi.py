@@ -161,9 +161,7 @@ def test_parallel_output_files(runs):
     names = {a.get("Name") for a in root.iter("PDataArray")}
     assert {"displacement", "damage", "vtkGhostType", "global_id"} <= names
     # the pieces' intact bonds add up to the serial count: each bond is written once
-    n_lines = sum(
-        meshio.read(out / "vtu" / p).cells_dict["line"].shape[0] for p in pieces
-    )
+    n_lines = sum(meshio.read(out / "vtu" / p).cells_dict["line"].shape[0] for p in pieces)
     serial = meshio.read(runs["serial"] / "vtu" / "step_00004.vtu")
     assert n_lines == serial.cells_dict["line"].shape[0]
 

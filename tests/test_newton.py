@@ -10,7 +10,9 @@ def test_quadratic_convergence_on_a_nonlinear_step():
     # one big step to ~70% of the bonds' peak strain: strongly nonlinear (LJ softening)
     model, cal, _ = tension_plate("triangular", 8.0, 8.0, 1.0, strain=1.0)
     lam = 0.7 * cal.critical_strain / 1.0
-    solver = EquilibriumSolver(model, "cholmod", NewtonOptions(rtol=1e-13, utol=1e-13))
+    solver = EquilibriumSolver(
+        model, "cholmod", NewtonOptions(rtol=1e-13, utol=1e-13, forcing="exact")
+    )
     rep = solver.solve(initial_state(model), lam)
     assert rep.converged, rep.reason
     r = np.array(rep.residuals)

@@ -107,9 +107,7 @@ def test_bad_options_are_value_errors():
 def test_load_history_with_bond_breaking_matches_cholmod():
     """The serial runner with `petsc`: the same reactions and removals as the reference."""
     crack = [np.array([[-1.0, 9.0], [5.0, 11.0]])]
-    model, _, _ = tension_plate(
-        width=14.0, height=20.0, strain=4e-4, cracks=crack, rollers=False
-    )
+    model, _, _ = tension_plate(width=14.0, height=20.0, strain=4e-4, cracks=crack, rollers=False)
     targets = np.linspace(0, 1, 5)[1:]
     runs = {}
     for spec in (REFERENCE, DIRECT):
