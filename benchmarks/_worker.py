@@ -127,7 +127,13 @@ def run(args) -> dict:
     # -- find a load step below the first break ------------------------------------------
     solvers = [s for s in args.solvers.split(",") if s]
     main = solvers[0]
-    eq = EquilibriumSolver(model, main)
+    def spec(name):
+        """A solver name, with the AMG hierarchy kept across solves if asked."""
+        if name == "amg" and args.amg_rebuild_every > 1:
+            return ("amg", {"rebuild_every": args.amg_rebuild_every})
+        return name
+
+    eq = EquilibriumSolver(model, spec(main))
     eq.pattern = pattern
     state = initial_state(model)
     probe = 0.25 * STEP
@@ -164,7 +170,7 @@ def run(args) -> dict:
                 results[name] = {"skipped": "est. > 10 min"}
                 continue
             try:
-                e = eq if name == main else EquilibriumSolver(model, name)
+                e = eq if name == main else EquilibriumSolver(model, spec(name))
                 e.pattern = pattern
                 res = timed_solve(e, start, L2, guess)
                 st = res.pop("_state")
@@ -198,6 +204,8 @@ def run(args) -> dict:
     A = pattern.assemble(blocks)
     b = np.ones(A.shape[0])
     try:
+        if args.no_cholmod_components:
+            raise RuntimeError("skipped (--no-cholmod-components: the factor would not fit)")
         from sksparse import cholmod
 
         t0 = time.perf_counter()
@@ -371,6 +379,10 @@ def main(argv=None) -> int:
     p.add_argument("--kind", choices=("plate", "box3d"), default="plate")
     p.add_argument("--size", type=float, required=True)
     p.add_argument("--solvers", default="cholmod,amg,splu")
+    p.add_argument(
+        "--amg-rebuild-every", type=int, default=1, help="keep the AMG hierarchy this many solves"
+    )
+    p.add_argument("--no-cholmod-components", action="store_true")
     p.add_argument("--peers", default="lammps,dr")
     p.add_argument("--skip-peer", action="append", default=[])
     p.add_argument("--skip-solver", action="append", default=[])

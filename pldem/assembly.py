@@ -87,11 +87,16 @@ def pair_response(
     if b.size:
         # for an intact bond s - R is exactly the elongation: pass it so that force and
         # energy keep full precision at the tiny strains of linear-elastic checks
-        sb, Rb, eb = s[b], c.R[b], e[b]
-        F[b] = pl.lj_force(sb, Rb, law.K0, law.n, eb)
-        K[b] = (pl.lj_tangent_stiffness if clip else pl.lj_stiffness)(sb, Rb, law.K0, law.n)
+        every = b.size == intact.size  # no gathers while no bond has broken
+        sb, Rb, eb = (s, c.R, e) if every else (s[b], c.R[b], e[b])
         # energy measured from the stress-free state (Phi + D)
-        energy[b] = pl.lj_energy_above_minimum(sb, Rb, law.K0, law.n, eb)
+        Fb, Kb, Eb = pl.lj_response(sb, Rb, law.K0, law.n, eb)
+        if clip:
+            np.maximum(Kb, 0.0, out=Kb)
+        if every:
+            F, K, energy = Fb, Kb, Eb
+        else:
+            F[b], K[b], energy[b] = Fb, Kb, Eb
     in_contact = np.zeros_like(intact)
     if model.contact:
         q = np.flatnonzero(~intact)
@@ -117,10 +122,13 @@ def internal_force(model: Model, resp: PairResponse) -> Array:
 
 def pair_blocks(resp: PairResponse) -> Array:
     """Pair stiffness blocks ``k_e = K p p^T + F/r (I - p p^T)``, shape [m, dim, dim]."""
-    ppT = resp.p[:, :, None] * resp.p[:, None, :]
     dim = resp.p.shape[1]
-    geo = (resp.F / resp.r)[:, None, None]
-    return resp.K[:, None, None] * ppT + geo * (np.eye(dim)[None] - ppT)
+    g = resp.F / resp.r
+    # (K - g) p p^T + g I: one product and a diagonal add instead of two full products
+    blocks = (resp.K - g)[:, None, None] * (resp.p[:, :, None] * resp.p[:, None, :])
+    d = np.arange(dim)
+    blocks[:, d, d] += g[:, None]
+    return blocks
 
 
 def apply_blocks(model: Model, blocks: Array, v: Array) -> Array:

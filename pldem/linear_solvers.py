@@ -250,6 +250,7 @@ class CholmodSolver(LinearSolver):
         self.mode = mode
         self._analysis = None  # symbolic analysis; its numeric part is refactorised in place
         self._pattern: tuple[Array, Array] | None = None
+        self._pattern_seen: tuple[Any, Any] = (None, None)  # arrays it was read from
         self.factor = None  # the factor in use (a modified copy after modify())
         self._source: Array | None = None  # values of the matrix last factorised
         self._mods: list[tuple[sp.csc_matrix, bool]] = []
@@ -258,6 +259,8 @@ class CholmodSolver(LinearSolver):
         if self._pattern is None:
             return False
         indptr, indices = self._pattern
+        if A.indices is self._pattern_seen[1] and A.indptr is self._pattern_seen[0]:
+            return True  # the cached pattern's own arrays (every TangentPattern.assemble)
         return (
             indptr.shape == A.indptr.shape
             and indices.shape == A.indices.shape
@@ -277,6 +280,7 @@ class CholmodSolver(LinearSolver):
                     A, mode=self.mode, ordering_method=self.ordering
                 )
                 self._pattern = (A.indptr.copy(), A.indices.copy())
+                self._pattern_seen = (A.indptr, A.indices)
                 self.stats["analyses"] += 1
             try:
                 self._analysis.cholesky_inplace(A)

@@ -334,7 +334,7 @@ class LoadHistoryRunner:
             return None
         (l0, u0), (l1, u1), (l2, u2) = self._path[-3:]
         t = float(target)
-        if not (l0 < l1 < l2 < t) or t - l2 > 2.0 * (l2 - l1):
+        if not (l0 < l1 < l2 < t) or t - l2 > 2.0 * (1.0 + 1e-9) * (l2 - l1):
             return None
         w0 = (t - l1) * (t - l2) / ((l0 - l1) * (l0 - l2))
         w1 = (t - l0) * (t - l2) / ((l1 - l0) * (l1 - l2))

@@ -93,6 +93,25 @@ def lj_stiffness(s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float) -> Array:
     return 2.0 * n * well_depth(K0, R, n) / (s * s) * ((2.0 * n + 1.0) * q * q - (n + 1.0) * q)
 
 
+def lj_response(
+    s: Array, R: Array, K0: float, n: float, stretch: Array | None = None
+) -> tuple[Array, Array, Array]:
+    """Force (N), exact stiffness (N/mm) and stored energy ``Phi + D`` (N mm), each [m].
+
+    The same values as :func:`lj_force`, :func:`lj_stiffness` and
+    :func:`lj_energy_above_minimum`, sharing ``q = (R/s)^n`` and ``1 - q``: the
+    assembly needs all three at every Newton iteration.
+    """
+    s = np.asarray(s, dtype=float)
+    D = well_depth(K0, R, n)
+    q = (np.asarray(R) / s) ** n
+    w = _one_minus_q(s, R, n, stretch)
+    c = (2.0 * n) * D / s
+    F = c * q * w
+    K = c / s * q * ((2.0 * n + 1.0) * q - (n + 1.0))
+    return F, K, D * w * w
+
+
 def lj_tangent_stiffness(s: ArrayLike, R: ArrayLike, K0: ArrayLike, n: float) -> Array:
     """Stiffness used in the tangent: ``max(K(s), 0)`` (paper, Fig. 3b thick dotted line)."""
     return np.maximum(lj_stiffness(s, R, K0, n), 0.0)

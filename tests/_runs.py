@@ -15,9 +15,9 @@ from pldem.case import default_case_text
 COARSE_SPACING = 2.5
 COARSE_PARTICLES = 17 * 25
 DETERMINISTIC_LINEAR = '{ name = "auto", options = { reuse = false } }'
-"""A linear solver without factor reuse: CHOLMOD's reused-factor CG decides by
-timing when to refactorise, which makes histories differ in the last bits from
-run to run; exact-equality tests need a solver that is a pure function of A."""
+"""A linear solver without factor reuse (a pure function of each matrix): the
+resume tests use it and the default solver, whose kept factor travels in the
+checkpoint."""
 
 
 def _set(text: str, key: str, value: str) -> str:

@@ -1,8 +1,9 @@
 """Checkpoint/resume: an interrupted and resumed run gives the uninterrupted history.
 
-Exact (text) equality holds for every linear solver: the reused-factor CG of
-the default CHOLMOD solver has a fixed iteration budget and forgets its factor
-at every load target, where checkpoints are taken.
+Exact (text) equality holds for every linear solver: the default CHOLMOD
+solver decides by iteration counts when to refactorise, and the checkpoint
+stores the matrix of its kept factor (plus up/downdates and the load path), from
+which the resumed run rebuilds the same factor.
 """
 
 from __future__ import annotations
