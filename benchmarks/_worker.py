@@ -92,6 +92,38 @@ def timed_solve(eq: EquilibriumSolver, state, lam: float, guess=None) -> dict:
     }
 
 
+def load_sequence(model, solver_spec, L2: float) -> dict:
+    """Mean time per load step of a fresh run in half steps up to ``L2`` (fracture off).
+
+    The first step carries the symbolic analysis and first factorisation, so the
+    mean is over the later ones: what a step costs once the run is going.
+    """
+    targets = np.arange(1, int(round(2 * L2 / STEP)) + 1) * (0.5 * STEP)
+    eq = EquilibriumSolver(model, solver_spec)
+    runner = LoadHistoryRunner(model, targets, equilibrium=eq, fracture=FractureOptions(enabled=False))
+    times, its = [], []
+    st = eq.linear_solver.stats
+    f0 = st.get("factorizations", 0)
+    t0 = time.perf_counter()
+    for rec, _ in runner.steps():
+        t1 = time.perf_counter()
+        times.append(t1 - t0)
+        its.append(rec.newton_iterations)
+        if len(times) == 1:
+            f0 = st.get("factorizations", 0)
+        t0 = t1
+    later = times[1:]
+    return {
+        "step": 0.5 * STEP,
+        "steps": len(times),
+        "times": times,
+        "newton_iterations": its,
+        "mean_time_after_first": float(np.mean(later)) if later else float("nan"),
+        "factorizations_after_first": int(st.get("factorizations", 0) - f0),
+        "stopped": runner.stopped_reason,
+    }
+
+
 def displacement_difference(model, x_other, state) -> float:
     """max |x_other - x_pldem| / max |u_pldem| over the free DOFs."""
     x = model.particles.positions + state.u
@@ -190,6 +222,9 @@ def run(args) -> dict:
     out["contacts_L2"] = int(state2.extra["response"].in_contact.sum())
     rn, scale2 = residual_scale(model, state2)
     out["residual_L2"] = rn / scale2
+    if args.sequence:
+        out["sequence"] = load_sequence(model, spec(main), L2)
+        print(f"[{built.name}] sequence: {out['sequence']}", file=sys.stderr, flush=True)
 
     # -- components at the converged L2 state ------------------------------------------------
     u2, intact2 = state2.u, state2.intact
@@ -383,6 +418,10 @@ def main(argv=None) -> int:
         "--amg-rebuild-every", type=int, default=1, help="keep the AMG hierarchy this many solves"
     )
     p.add_argument("--no-cholmod-components", action="store_true")
+    p.add_argument(
+        "--no-sequence", dest="sequence", action="store_false",
+        help="skip the mean-time-per-step run (half steps up to L2)",
+    )
     p.add_argument("--peers", default="lammps,dr")
     p.add_argument("--skip-peer", action="append", default=[])
     p.add_argument("--skip-solver", action="append", default=[])

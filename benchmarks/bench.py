@@ -79,6 +79,8 @@ def run_size(kind: str, size: float, args, skip_peers: list[str], skip_solvers: 
         "--out",
         path,
     ]
+    if size > args.amg_only_above:  # AMG without a factor: keep the hierarchy, skip extras
+        cmd += ["--amg-rebuild-every", "50", "--no-cholmod-components", "--no-sequence"]
     for p in skip_peers:
         cmd += ["--skip-peer", p]
     for s in skip_solvers:
@@ -235,9 +237,10 @@ def summary(results: list[dict], dgemm: float) -> str:
     """Ratios per size and the targets of the issue, from the measured numbers."""
     out = [
         "## Summary\n",
-        "| size | pldem step (cholmod) | 1 factorisation | step / factorisation | outside solver / solver "
+        "| size | pldem step (cholmod) | 1 factorisation | step / factorisation "
+        "| mean step of a run / factorisation | outside solver / solver "
         "| factor GFLOP/s (dgemm) | LAMMPS CG / pldem (step, re-eq) | DR / pldem (step, re-eq) | peak RSS |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for res in results:
         if "particles" not in res or "step" not in res:
@@ -267,9 +270,17 @@ def summary(results: list[dict], dgemm: float) -> str:
             if "outside_time" in st
             else "-"
         )
+        seq = res.get("sequence", {})
+        mean = seq.get("mean_time_after_first")
+        seq_txt = (
+            f"{fmt(mean)} s / {fmt(fac)} s = {fmt(mean / fac, '.2f')}x "
+            f"({seq.get('steps', 0) - 1} steps, {seq.get('factorizations_after_first', '-')} fact.)"
+            if mean is not None and fac
+            else "-"
+        )
         out.append(
             f"| {res['particles']:,} ({main}) | {fmt(st.get('time'))} s, {st.get('iterations', '-')} its | "
-            f"{fmt(fac)} s | {fmt(st.get('time', float('nan')) / fac if fac else None, '.1f')}x | {outside} | "
+            f"{fmt(fac)} s | {fmt(st.get('time', float('nan')) / fac if fac else None, '.2f')}x | {seq_txt} | {outside} | "
             f"{fmt(c.get('factor_gflops'))} ({dgemm:.0f}) | {lr} | {dr_r} | {fmt(res.get('rss_peak_mib'), '.0f')} MiB |"
         )
     out.append("")

@@ -227,7 +227,6 @@ class TangentPattern:
         self.diag_slot = np.empty(nf, dtype=np.int64)
         okd = dd >= 0
         self.diag_slot[fi.reshape(n, dim)[okd]] = dd[okd]
-        self.row_of_slot = indices
         self._indptr32 = self.indptr.astype(np.int32)
         self._n, self._dim, self._m = n, dim, m
         self._active_key: NDArray[np.bool_] | None = None
@@ -237,7 +236,7 @@ class TangentPattern:
         """Slots coupling an inactive DOF (zeroed), cached until ``active`` changes."""
         if self._active_key is None or not np.array_equal(active, self._active_key):
             cols = np.repeat(np.arange(self.n), np.diff(self.indptr))
-            keep = active[self.row_of_slot] & active[cols]
+            keep = active[self.indices] & active[cols]
             self._masked = np.flatnonzero(~keep)
             self._active_key = active.copy()
         return self._masked

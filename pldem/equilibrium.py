@@ -113,9 +113,10 @@ class NewtonOptions:
 
 FORCING_MAX = 0.1
 """Largest relative linear residual an adaptive Newton step accepts."""
-FORCING_FIRST = 1e-3
-"""Relative linear residual of the first solve of an increment (the predictor):
-near-linear steps then converge in one correction."""
+FORCING_FIRST = 1e-2
+"""Relative linear residual of the first solve of an increment: tighter than
+FORCING_MAX because the start (extrapolated or predicted) is already close;
+1e-3 and 1e-4 cost more CG iterations than they save on the 4e4-particle plate."""
 FORCING_GAMMA = 0.9
 """Eisenstat-Walker choice 2 factor."""
 GUESS_MAX_ITERATIONS = 20

@@ -204,6 +204,10 @@ class CholmodSolver(LinearSolver):
         CG iterations allowed on the old factor before refactorising (a
         supernodal factorisation of a 2D lattice costs about 25 solves, so 12
         keeps a failed attempt cheaper than the factorisation it tries to save).
+    refresh_iterations : int
+        A reused-factor solve that needed more than this many CG iterations per
+        three digits of residual reduction marks the factor stale: the next call
+        refactorises instead of trying CG first.
 
     The factor is kept across calls until CG on it fails; :meth:`modify`
     updates or downdates it in place when bonds break (a rank-``dim`` change
@@ -335,8 +339,10 @@ class CholmodSolver(LinearSolver):
         self.stats["iterations"] += its
         if not ok:
             return None
-        # converged, but slowly: the factor is going stale; refactorise at the next call
-        self._stale = its > self.refresh_iterations
+        # converged, but slowly: the factor is going stale; refactorise at the next call.
+        # "slowly" is per digit gained, so tight final Newton solves are not penalised
+        digits = max(-np.log10(tol), 1.0)
+        self._stale = its > self.refresh_iterations * digits / 3.0
         self.stats["reused"] += 1
         self.stats["solves"] += 1
         return x

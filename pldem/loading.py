@@ -321,25 +321,33 @@ class LoadHistoryRunner:
         return self.equilibrium.solve(state, target)
 
     def extrapolate(self, target: float) -> Array | None:
-        """Quadratic (Lagrange) extrapolation of ``u`` [n, dim] along the load path to ``target``.
+        """Lagrange extrapolation of ``u`` [n, dim] along the load path to ``target``.
 
-        Uses the last three converged states with the current bond set; None
-        with fewer, or when ``target`` lies more than two of the last steps
-        ahead (the error of the extrapolation grows like the cube of that ratio).
-        Displacement fields are smooth in the load between bond removals, so
-        this start is an O(h^3) guess where the consistent (tangent) predictor
-        is O(h^2): at 4e4 particles it saves one of four Newton solves per step.
+        Quadratic through the last three converged states with the current bond
+        set, linear through two; None with fewer, or when ``target`` lies more
+        than two of the last steps ahead (the error grows like a power of that
+        ratio).  Displacement fields are smooth in the load between bond
+        removals, so the quadratic guess is O(h^3) where the consistent
+        (tangent) predictor is O(h^2): at 4e4 particles it saves one of four
+        Newton solves per step.
         """
-        if len(self._path) < 3:
+        pts = self._path[-3:]
+        if len(pts) < 2:
             return None
-        (l0, u0), (l1, u1), (l2, u2) = self._path[-3:]
+        lf = [p[0] for p in pts]
         t = float(target)
-        if not (l0 < l1 < l2 < t) or t - l2 > 2.0 * (1.0 + 1e-9) * (l2 - l1):
+        if any(b <= a for a, b in zip(lf, lf[1:])) or t <= lf[-1]:
             return None
-        w0 = (t - l1) * (t - l2) / ((l0 - l1) * (l0 - l2))
-        w1 = (t - l0) * (t - l2) / ((l1 - l0) * (l1 - l2))
-        w2 = (t - l0) * (t - l1) / ((l2 - l0) * (l2 - l1))
-        return w0 * u0 + w1 * u1 + w2 * u2
+        if t - lf[-1] > 2.0 * (1.0 + 1e-9) * (lf[-1] - lf[-2]):
+            return None
+        guess = np.zeros_like(pts[-1][1])
+        for k, (lk, uk) in enumerate(pts):
+            w = 1.0
+            for m, (lm, _) in enumerate(pts):
+                if m != k:
+                    w *= (t - lm) / (lk - lm)
+            guess += w * uk
+        return guess
 
     def _extend_path(self, state: State, broken: int) -> None:
         """Record a converged state; bond removals restart the path (u is not smooth there)."""

@@ -70,3 +70,15 @@ def test_force_and_energy_keep_precision_at_tiny_stretch():
         # linear limit: F = K0 ds (1 - O(rel)), E = K0 ds^2 / 2
         assert F == pytest.approx(K0 * ds, rel=5 * rel + 1e-12)
         assert E == pytest.approx(0.5 * K0 * ds**2, rel=5 * rel + 1e-12)
+
+
+@pytest.mark.parametrize("n", [2.0, 6.0])
+def test_fused_response_equals_the_separate_laws(n):
+    K0, R = 1000.0, 1e-3
+    s = np.linspace(0.6 * R, 2.5 * R, 101)
+    F, K, E = pl.lj_response(s, R, K0, n, s - R)
+    np.testing.assert_allclose(F, pl.lj_force(s, R, K0, n, s - R), rtol=1e-13, atol=1e-18)
+    np.testing.assert_allclose(K, pl.lj_stiffness(s, R, K0, n), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(
+        E, pl.lj_energy_above_minimum(s, R, K0, n, s - R), rtol=1e-13, atol=1e-24
+    )
