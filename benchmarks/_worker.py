@@ -288,6 +288,8 @@ def run(args) -> dict:
     if "lammps" in peers:
         out["peers"]["lammps"] = {}
         for pname, (start, lam, ref, scale) in problems.items():
+            if pname not in args.lammps_problems.split(","):
+                continue
             for style in ("cg", "fire"):
                 key = f"lammps_{style}"
                 if key in args.skip_peer or "lammps" in args.skip_peer:
@@ -426,6 +428,9 @@ def main(argv=None) -> int:
     p.add_argument("--skip-peer", action="append", default=[])
     p.add_argument("--skip-solver", action="append", default=[])
     p.add_argument("--lammps-np", type=int, default=1)
+    p.add_argument(
+        "--lammps-problems", default="step,reeq", help="which problems LAMMPS solves (step,reeq)"
+    )
     p.add_argument("--peer-timeout", type=float, default=900.0)
     p.add_argument("--dr-budget", type=float, default=300.0)
     p.add_argument("--out", required=True)

@@ -416,18 +416,24 @@ class EquilibriumSolver:
         ``guess`` [n, dim] (mm), e.g. extrapolated along the load path, replaces
         the consistent predictor as the first iterate; its prescribed
         components are set to their values at ``load_factor``.  A guess that
-        puts a pair at ``s <= 0`` is ignored.
+        puts a pair at ``s <= 0``, or from which Newton does not converge in
+        ``GUESS_MAX_ITERATIONS``, is abandoned for the predictor (the
+        iterations spent on it are counted in the report).
         """
-        if guess is not None:
-            lay = self.model.layout
-            g = np.array(guess, dtype=float).reshape(-1)
-            g[lay.prescribed] = self.model.prescribed_displacement(load_factor)
-            g = g.reshape(state.u.shape)
-            if self.feasible(g, state.intact):
-                # a guess that needs many iterations is worse than the predictor: give up early
-                cap = min(self.options.max_iterations, GUESS_MAX_ITERATIONS)
-                return self._newton(replace(state.copy(), u=g), load_factor, max_iterations=cap)
-        return self._newton(state, load_factor=load_factor)
+        if guess is None:
+            return self._newton(state, load_factor=load_factor)
+        lay = self.model.layout
+        g = np.array(guess, dtype=float).reshape(-1)
+        g[lay.prescribed] = self.model.prescribed_displacement(load_factor)
+        start = replace(state.copy(), u=g.reshape(state.u.shape))
+        cap = min(self.options.max_iterations, GUESS_MAX_ITERATIONS)
+        first = self._newton(start, load_factor, max_iterations=cap, admissible_start=True)
+        if first.converged:
+            return first
+        rep = self._newton(state, load_factor=load_factor)
+        rep.iterations += first.iterations
+        rep.linear_iterations += first.linear_iterations
+        return rep
 
     def solve_opening(self, state: State, control: OpeningControl, opening: float) -> NewtonReport:
         """Equilibrate with the load factor as unknown so that ``control`` reads ``opening`` (mm).
@@ -447,6 +453,7 @@ class EquilibriumSolver:
         control: OpeningControl | None = None,
         opening: float | None = None,
         max_iterations: int | None = None,
+        admissible_start: bool = False,
     ) -> NewtonReport:
         model, opts = self.model, self.options
         max_iterations = opts.max_iterations if max_iterations is None else max_iterations
@@ -467,8 +474,12 @@ class EquilibriumSolver:
             w_scale = max(abs(opening), model.particles.spacing * model.law.critical_strain)
 
         self._downdate_broken(new)
-        resp = pair_response(model, new.u, new.intact, clip)
-        blocks = pair_blocks(resp)
+        with np.errstate(all="ignore"):  # an inadmissible start is rejected just below
+            resp = pair_response(model, new.u, new.intact, clip)
+        if admissible_start and not self._admissible(resp, new.intact):
+            report.reason = "start not admissible (a pair at s <= 0)"
+            return report
+        blocks: Array | None = None  # pair blocks of resp, formed when a solve needs them
         f = internal_force(model, resp)
         du_c = np.zeros(lay.prescribed.size)
         adaptive = opts.forcing == "adaptive" and control is None
@@ -502,6 +513,8 @@ class EquilibriumSolver:
                         f"(residual {rnorm / scale:.2e})"
                     )
                     return report
+            if blocks is None:
+                blocks = pair_blocks(resp)
             if first and control is None and np.any(du_c):
                 v = np.zeros(model.n_dofs)
                 v[lay.prescribed] = du_c
@@ -576,8 +589,7 @@ class EquilibriumSolver:
             u_ref = max(float(np.linalg.norm(u[lay.free])), u_scale_floor)
             report.increments.append(alpha * float(np.linalg.norm(du_f)) / u_ref)
             resp = trial  # the line search evaluated the accepted point
-
-            blocks = pair_blocks(resp)
+            blocks = None
             f = internal_force(model, resp)
         new.load_factor = float(load_factor) if control is None else lam
         new.extra["response"] = resp if not clip else pair_response(model, new.u, new.intact)

@@ -305,20 +305,16 @@ class LoadHistoryRunner:
     def _solve(self, state: State, target: float) -> NewtonReport:
         """Equilibrate at ``target``: a load factor, or an opening under opening control.
 
-        From the last state of the load path, Newton starts at the quadratic
-        extrapolation of the path (see :meth:`extrapolate`); if that fails it is
-        retried from the consistent predictor.
+        From the last state of the load path, Newton starts at the extrapolation
+        of the path (see :meth:`extrapolate`); the solver falls back to the
+        consistent predictor when that start does not converge.
         """
         if self.control is not None:
             return self.equilibrium.solve_opening(state, self.control, target)
         guess = None
-        if self._path and state.u is not None and np.array_equal(state.u, self._path[-1][1]):
+        if self._path and np.array_equal(state.u, self._path[-1][1]):
             guess = self.extrapolate(target)
-        if guess is not None:
-            rep = self.equilibrium.solve(state, target, guess)
-            if rep.converged:
-                return rep
-        return self.equilibrium.solve(state, target)
+        return self.equilibrium.solve(state, target, guess)
 
     def extrapolate(self, target: float) -> Array | None:
         """Lagrange extrapolation of ``u`` [n, dim] along the load path to ``target``.
