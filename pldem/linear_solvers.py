@@ -217,9 +217,15 @@ class CholmodSolver(LinearSolver):
     last factorised plus the modifications since) lets a resumed run rebuild
     the same factor.
 
+    threads_above : int
+        Factorisations of systems with at most this many unknowns run on one
+        BLAS thread (measured: equal speed at 5e3 unknowns, 1.7x slower on a
+        busy machine at 2e4); larger ones use all threads (1.8x faster at 7.8e4
+        on 2 cores).
+
     Triangular solves (and the reused-factor CG built on them) run on one BLAS
     thread: they are memory-bound, and on a loaded machine thread contention
-    made them up to 5x slower; the factorisation keeps all threads.
+    made them up to 5x slower.
     """
 
     name = "cholmod"
@@ -232,10 +238,12 @@ class CholmodSolver(LinearSolver):
         reuse_rtol: float = 1e-11,
         reuse_max_iterations: int = 12,
         refresh_iterations: int = 6,
+        threads_above: int = 30_000,
     ) -> None:
         super().__init__()
         self.reuse = bool(reuse)
         self.refresh_iterations = int(refresh_iterations)
+        self.threads_above = int(threads_above)
         self._stale = False
         self.reuse_rtol = float(reuse_rtol)
         self.reuse_max_iterations = int(reuse_max_iterations)
@@ -287,7 +295,10 @@ class CholmodSolver(LinearSolver):
                 self._pattern_seen = (A.indptr, A.indices)
                 self.stats["analyses"] += 1
             try:
-                self._analysis.cholesky_inplace(A)
+                # small factorisations gain nothing from BLAS threads and lose a lot to a
+                # busy machine; the choice depends on the size only (deterministic)
+                with blas_threads(1 if A.shape[0] <= self.threads_above else None):
+                    self._analysis.cholesky_inplace(A)
             except self._cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefiniteError(str(exc)) from exc
         self.stats["factorizations"] += 1
