@@ -46,19 +46,23 @@ class PairResponse:
     in_contact: NDArray[np.bool_]
 
 
-def pair_geometry(model: Model, u: Array) -> tuple[Array, Array, Array]:
+def pair_geometry(
+    model: Model, u: Array, pairs: NDArray[np.int64] | None = None
+) -> tuple[Array, Array, Array]:
     """Current lengths ``r`` [m], elongations ``r - L`` [m] (mm) and unit vectors ``p`` [m, dim].
 
-    The elongation is formed as ``(2 d0.du + du.du) / (r + L)`` from the
-    reference offset ``d0`` and the relative displacement ``du``, which keeps
-    full relative precision even for strains of 1e-9 in a large body.
+    The elongation is formed as ``(d0 + d).du / (r + L)`` (``d = d0 + du``)
+    from the reference offset ``d0`` and the relative displacement ``du``,
+    which keeps full relative precision even for strains of 1e-9 in a large
+    body.  ``pairs`` [k] restricts the evaluation to those pairs.
     """
-    du = u[model.pairs.j] - u[model.pairs.i]
-    d0 = model.constants.offset
+    i, j, d0, L = model.pairs.i, model.pairs.j, model.constants.offset, model.pairs.length
+    if pairs is not None:
+        i, j, d0, L = i[pairs], j[pairs], d0[pairs], L[pairs]
+    du = u[j] - u[i]
     d = d0 + du
     r = np.sqrt(np.einsum("md,md->m", d, d))
-    L = model.pairs.length
-    e = np.einsum("md,md->m", 2.0 * d0 + du, du) / (r + L)
+    e = np.einsum("md,md->m", d0 + d, du) / (r + L)
     return r, e, d / r[:, None]
 
 

@@ -310,18 +310,11 @@ class EquilibriumSolver:
         dim, fi, nf = model.dim, model.layout.free_index, model.layout.free.size
         c, law = model.constants, model.law
         i, j = model.pairs.i[bonds], model.pairs.j[bonds]
-        d0 = c.offset[bonds]
-        du = u[j] - u[i]
-        d = d0 + du
-        r = np.sqrt(np.einsum("kd,kd->k", d, d))
-        L = model.pairs.length[bonds]
-        e = np.einsum("kd,kd->k", 2.0 * d0 + du, du) / (r + L)
-        sb = e + L - c.r0[bonds]
-        K = pl.lj_stiffness(sb, c.R[bonds], law.K0, law.n)
-        F = pl.lj_force(sb, c.R[bonds], law.K0, law.n, e)
-        p = d / r[:, None]
-        ppT = p[:, :, None] * p[:, None, :]
-        blocks = K[:, None, None] * ppT + (F / r)[:, None, None] * (np.eye(dim)[None] - ppT)
+        r, e, p = pair_geometry(model, u, bonds)
+        sb = e + (model.pairs.length[bonds] - c.r0[bonds])  # as shifted_distance
+        F, K, energy = pl.lj_response(sb, c.R[bonds], law.K0, law.n, e)
+        none = np.zeros(bonds.size, dtype=bool)
+        blocks = pair_blocks(PairResponse(F, K, sb, r, p, energy, none))
         w, V = np.linalg.eigh(blocks)  # [k, dim], [k, dim(component), dim(mode)]
         mats = []
         for sign in (1.0, -1.0):
