@@ -1,6 +1,6 @@
 """pldem performance benchmark against its peers (issue "Performance: faster than the peers").
 
-    python benchmarks/bench.py [--sizes 2.5e3,4e4,1.6e5] [--peers lammps,dr]
+    python benchmarks/bench.py [--sizes 2.5e3,4e4,1.6e5,1e6] [--peers lammps,dr]
                                [--box3d 2.7e4] [--out benchmarks/results.md]
 
 For every size a subprocess (``_worker.py``; its peak RSS is the size's own) builds
@@ -297,7 +297,7 @@ def write_markdown(path, results, dgemm, header):
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sizes", default="2.5e3,4e4,1.6e5", help="plate sizes (particles), comma separated")
+    p.add_argument("--sizes", default="2.5e3,4e4,1.6e5,1e6", help="plate sizes (particles), comma separated")
     p.add_argument("--box3d", default="2.7e4", help="3D simple-cubic box sizes (particles); '' for none")
     p.add_argument("--peers", default="lammps,dr")
     p.add_argument("--solvers", default="cholmod,amg,splu")

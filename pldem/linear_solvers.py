@@ -218,10 +218,11 @@ class CholmodSolver(LinearSolver):
     the same factor.
 
     threads_above : int
-        Factorisations of systems with at most this many unknowns run on one
-        BLAS thread (measured: equal speed at 5e3 unknowns, 1.7x slower on a
-        busy machine at 2e4); larger ones use all threads (1.8x faster at 7.8e4
-        on 2 cores).
+        Factorisations of matrices with at most this many stored entries run
+        on one BLAS thread (measured: equal speed at 2e5 entries, 1.7x slower
+        with two threads on a busy machine at 8e5); larger ones use all threads
+        (1.8x faster at 3.2e6 entries, 2D, on 2 cores; 3D tangents are far
+        denser per unknown, hence entries rather than unknowns).
 
     Triangular solves (and the reused-factor CG built on them) run on one BLAS
     thread: they are memory-bound, and on a loaded machine thread contention
@@ -238,7 +239,7 @@ class CholmodSolver(LinearSolver):
         reuse_rtol: float = 1e-11,
         reuse_max_iterations: int = 12,
         refresh_iterations: int = 6,
-        threads_above: int = 30_000,
+        threads_above: int = 1_000_000,
     ) -> None:
         super().__init__()
         self.reuse = bool(reuse)
@@ -297,7 +298,7 @@ class CholmodSolver(LinearSolver):
             try:
                 # small factorisations gain nothing from BLAS threads and lose a lot to a
                 # busy machine; the choice depends on the size only (deterministic)
-                with blas_threads(1 if A.shape[0] <= self.threads_above else None):
+                with blas_threads(1 if A.nnz <= self.threads_above else None):
                     self._analysis.cholesky_inplace(A)
             except self._cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefiniteError(str(exc)) from exc
