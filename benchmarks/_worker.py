@@ -246,7 +246,12 @@ def run(args) -> dict:
         t0 = time.perf_counter()
         fac = cholmod.analyze(A, mode="supernodal", ordering_method="nesdis")
         comp["cholmod_analyze"] = time.perf_counter() - t0
-        comp["cholmod_factor"] = best_of(lambda: fac.cholesky_inplace(A), 2)
+        from pldem.linear_solvers import CholmodSolver, blas_threads
+
+        # the thread policy of pldem's own factorisations (one thread for small matrices)
+        threads = 1 if A.nnz <= CholmodSolver().threads_above else None
+        with blas_threads(threads):
+            comp["cholmod_factor"] = best_of(lambda: fac.cholesky_inplace(A), 3)
         comp["cholmod_solve"] = best_of(lambda: fac.solve_A(b), 3)
         comp["rss_after_factor_mib"] = rss_mib()
         L = fac.L()
