@@ -240,7 +240,7 @@ def run(args) -> dict:
     b = np.ones(A.shape[0])
     try:
         if args.no_cholmod_components:
-            raise RuntimeError("skipped (--no-cholmod-components: the factor would not fit)")
+            raise RuntimeError("skipped (--no-cholmod-components)")
         from sksparse import cholmod
 
         t0 = time.perf_counter()
