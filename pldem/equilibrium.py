@@ -10,9 +10,11 @@ removal) and returns a :class:`NewtonReport`; the input state is not modified.
 
 Algorithm (per increment)
 -------------------------
-1. Consistent predictor: the prescribed increment ``du_c`` enters through the
-   tangent, ``K_ff du_f = -(r_f + K_fc du_c)``.
-2. Newton iterations ``K_ff du_f = -r_f`` with a line search that halves the
+1. Start: a caller's ``guess`` (the load runner passes the extrapolation of
+   its load path), or the consistent predictor: the prescribed increment
+   ``du_c`` enters through the tangent, ``K_ff du_f = -(r_f + K_fc du_c)``.
+2. Newton iterations ``K_ff du_f = -r_f``, each solved only to the relative
+   residual of :func:`forcing_term` (inexact Newton), with a line search that halves the
    step until every shifted distance ``s`` stays positive (the potentials are
    singular at ``s = 0``) and, along descent directions, the potential energy
    decreases by Armijo's rule (this carries Newton through unstable crack
@@ -25,6 +27,9 @@ Algorithm (per increment)
    by ``mu * diag`` with ``mu`` = 1e-10, 1e-8, ..., 1e-4 (a Levenberg step: the
    residual stays exact, so the equilibrium found is unchanged); when that
    fails too, SuperLU solves the unshifted system.
+5. Bonds broken since the linear solver's kept factor was computed are
+   downdated out of it (:meth:`EquilibriumSolver.removal_factors`), and
+   :meth:`EquilibriumSolver.snapshot` lets a resumed run rebuild that factor.
 """
 
 from __future__ import annotations
