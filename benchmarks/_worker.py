@@ -133,7 +133,9 @@ def displacement_difference(model, x_other, state) -> float:
 
 
 def run(args) -> dict:
-    out: dict = {"kind": args.kind, "target": args.size}
+    global STEP
+    STEP = args.step
+    out: dict = {"kind": args.kind, "target": args.size, "load_step": STEP}
     _PARTIAL["out"] = out
     warnings.simplefilter("ignore")
     if args.kind == "plate":
@@ -438,6 +440,10 @@ def main(argv=None) -> int:
     )
     p.add_argument("--peer-timeout", type=float, default=900.0)
     p.add_argument("--dr-budget", type=float, default=300.0)
+    p.add_argument(
+        "--step", type=float, default=STEP,
+        help="load-factor increment (finer meshes reach the first break sooner)",
+    )
     p.add_argument("--out", required=True)
     args = p.parse_args(argv)
     import signal
