@@ -81,6 +81,8 @@ def run_size(kind: str, size: float, args, skip_peers: list[str], skip_solvers: 
     ]
     if size > args.amg_only_above:  # AMG without a factor: keep the hierarchy, skip extras
         cmd += ["--amg-rebuild-every", "50", "--no-cholmod-components", "--no-sequence"]
+        # the crack tip of a finer mesh breaks sooner: a 0.01 step overshoots it at 1e6
+        cmd += ["--step", "0.0025"]
     for p in skip_peers:
         cmd += ["--skip-peer", p]
     for s in skip_solvers:
