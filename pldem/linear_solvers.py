@@ -142,7 +142,9 @@ class LinearSolver:
         """Arrays from which :meth:`restore` rebuilds what is reused, bit for bit.
 
         A checkpoint stores them so that a resumed run computes what the
-        uninterrupted one did; empty when nothing is reused between calls.
+        uninterrupted one did; empty when nothing is reused between calls.  The
+        arrays may be the solver's own (it replaces them, never writes into
+        them), so taking a snapshot is cheap; callers must not modify them.
         """
         return {}
 
@@ -365,7 +367,9 @@ class CholmodSolver(LinearSolver):
     def snapshot(self) -> dict[str, Array]:
         if self.factor is None or self._source is None:
             return {}
-        snap: dict[str, Array] = {"source": self._source.copy(), "stale": np.array(self._stale)}
+        # _source is replaced at every factorisation, never written in place: a reference
+        # is a valid snapshot, and the session takes one at every load target
+        snap: dict[str, Array] = {"source": self._source, "stale": np.array(self._stale)}
         if self._mods:
             snap["mod_subtract"] = np.array([sub for _, sub in self._mods], dtype=bool)
             snap["mod_columns"] = np.array([C.shape[1] for C, _ in self._mods], dtype=np.int64)
@@ -539,7 +543,8 @@ class AMGSolver(LinearSolver):
         if self._ml is None or self._source is None or self._age >= self.rebuild_every:
             return {}
         values, B = self._source
-        return {"source": values.copy(), "near_nullspace": B.copy(), "age": np.array(self._age)}
+        # replaced at every rebuild, never written in place: references suffice
+        return {"source": values, "near_nullspace": B, "age": np.array(self._age)}
 
     def restore(self, snapshot: dict[str, Array], pattern: sp.csc_matrix) -> None:
         import pyamg
