@@ -27,6 +27,7 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from . import kernels as kn
 from . import pair_laws as pl
 from .model import Model
 
@@ -72,14 +73,10 @@ def shifted_distance(model: Model, e: Array, intact: NDArray[np.bool_]) -> Array
     return e + np.where(intact, model.pairs.length - c.r0, model.pairs.length - c.contact_r0)
 
 
-def pair_response(
-    model: Model, u: Array, intact: NDArray[np.bool_], clip: bool = True
-) -> PairResponse:
-    """Evaluate all pairs at displacement ``u`` [n, dim] with bond states ``intact`` [m].
-
-    ``clip=False`` returns the exact (possibly negative) cohesive stiffness instead
-    of the paper's ``max(K, 0)``.
-    """
+def _cohesive_response(
+    model: Model, u: Array, intact: NDArray[np.bool_], clip: bool
+) -> tuple[Array, Array, Array, Array, Array, Array]:
+    """numpy twin of :func:`pldem.kernels.pair_sweep`: ``F, K, energy, s, r, p``."""
     c = model.constants
     law = model.law
     r, e, p = pair_geometry(model, u)
@@ -101,6 +98,31 @@ def pair_response(
             F, K, energy = Fb, Kb, Eb
         else:
             F[b], K[b], energy[b] = Fb, Kb, Eb
+    return F, K, energy, s, r, p
+
+
+def pair_response(
+    model: Model, u: Array, intact: NDArray[np.bool_], clip: bool = True
+) -> PairResponse:
+    """Evaluate all pairs at displacement ``u`` [n, dim] with bond states ``intact`` [m].
+
+    ``clip=False`` returns the exact (possibly negative) cohesive stiffness instead
+    of the paper's ``max(K, 0)``.
+    """
+    c = model.constants
+    law = model.law
+    if kn.ENABLED:
+        m, dim = c.offset.shape
+        r, e, s, F, K, energy = (np.empty(m) for _ in range(6))
+        p = np.empty((m, dim))
+        kn.pair_sweep(
+            np.ascontiguousarray(u, dtype=float), model.pairs.i, model.pairs.j, c.offset,
+            model.pairs.length, c.r0, c.contact_r0,
+            c.R, intact, float(law.K0), float(law.n), kn.integer_exponent(law.n), clip,
+            r, e, s, p, F, K, energy,
+        )  # fmt: skip
+    else:
+        F, K, energy, s, r, p = _cohesive_response(model, u, intact, clip)
     in_contact = np.zeros_like(intact)
     if model.contact:
         q = np.flatnonzero(~intact)
@@ -117,6 +139,8 @@ def pair_response(
 def internal_force(model: Model, resp: PairResponse) -> Array:
     """Internal force vector ``f = dPhi/du`` [n * dim] (N)."""
     n, dim = model.particles.count, model.dim
+    if kn.ENABLED:
+        return kn.scatter_force(model.pairs.i, model.pairs.j, resp.F, resp.p, n).ravel()
     fp = resp.F[:, None] * resp.p  # force on j is -F p, on i +F p ... as dPhi/dx_j = F p
     f = np.zeros((n, dim))
     for d in range(dim):  # dim <= 3 iterations, each vectorised over pairs
@@ -144,6 +168,16 @@ def apply_blocks(model: Model, blocks: Array, v: Array) -> Array:
     for d in range(dim):
         out[:, d] = np.bincount(model.pairs.j, t[:, d], n) - np.bincount(model.pairs.i, t[:, d], n)
     return out.ravel()
+
+
+def apply_tangent(model: Model, resp: PairResponse, v: Array) -> Array:
+    """Full tangent of ``resp`` times ``v`` [n * dim], without forming blocks; [n * dim]."""
+    if not kn.ENABLED:
+        return apply_blocks(model, pair_blocks(resp), v)
+    n, dim = model.particles.count, model.dim
+    vv = np.ascontiguousarray(v, dtype=float).reshape(n, dim)
+    i, j = model.pairs.i, model.pairs.j
+    return kn.tangent_product(i, j, resp.F, resp.K, resp.r, resp.p, vv).ravel()
 
 
 class TangentPattern:
@@ -203,38 +237,52 @@ class TangentPattern:
 
         indices = np.empty(self.nnz, dtype=np.int64)
         row_dof = fi.reshape(n, dim)
-        for e in (e_ij, e_ji, e_diag):
+        index_type = np.int32 if self.nnz < 2**31 - 1 else np.int64
+        slot = {}
+        for name, e in (("ij", e_ij), ("ji", e_ji), ("diag", e_diag)):
             s = slots(e)
             r = np.broadcast_to(row_dof[Is[e]][:, :, None], s.shape)
             ok = s >= 0
             indices[s[ok]] = r[ok]
+            slot[name] = s.astype(index_type)
         self.indices = indices.astype(np.int32)
-        # one gather builds the values: slot k takes ext[gather[k]] from
-        # ext = [-blocks.flat (off-diagonal), diagonal node blocks.flat, 0]; each
-        # off-diagonal slot has exactly one pair, diagonal blocks are sums over pairs
-        m_flat, n_flat = m * dim * dim, n * dim * dim
-        gather = np.full(self.nnz, m_flat + n_flat, dtype=np.int64)
-        src = np.arange(m_flat)
-        for e in (e_ij, e_ji):
-            s = slots(e).reshape(-1)
-            gather[s[s >= 0]] = src[s >= 0]
-        s_d = slots(e_diag).reshape(-1)
-        gather[s_d[s_d >= 0]] = m_flat + np.flatnonzero(s_d >= 0)
-        index_type = np.int32 if m_flat + n_flat < 2**31 - 1 else np.int64
-        self._gather = gather.astype(index_type)
-        # node-pair incidence [n, m]: diagonal blocks = incidence @ blocks.reshape(m, dim^2)
-        self._incidence = sp.csr_matrix(
-            (np.ones(2 * m), (np.concatenate([pi, pj]), np.tile(np.arange(m), 2))), shape=(n, m)
-        )
-        # diagonal slot of every free DOF (fragment rows, shifts)
-        dd = slots(e_diag)[:, a, a]  # [n, dim]
+        # slot of every block entry: [m, dim, dim] for (i, j) and (j, i), [n, dim, dim] for
+        # the diagonal blocks (e_diag is in node order); -1 where a DOF is prescribed
+        self._slot_ij, self._slot_ji, self._slot_diag = slot["ij"], slot["ji"], slot["diag"]
+        dd = self._slot_diag[:, a, a]  # [n, dim]
         self.diag_slot = np.empty(nf, dtype=np.int64)
         okd = dd >= 0
         self.diag_slot[fi.reshape(n, dim)[okd]] = dd[okd]
         self._indptr32 = self.indptr.astype(np.int32)
+        self._pairs = (pi, pj)
         self._n, self._dim, self._m = n, dim, m
+        self._gather: NDArray[np.integer] | None = None  # numpy path, built on first use
+        self._incidence: sp.csr_matrix | None = None
         self._active_key: NDArray[np.bool_] | None = None
         self._masked: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
+
+    def _numpy_maps(self) -> tuple[NDArray[np.integer], sp.csr_matrix]:
+        """Gather map and node-pair incidence of the numpy assembly, built once."""
+        if self._gather is None:
+            m, n, dim2 = self._m, self._n, self._dim * self._dim
+            # slot k takes ext[gather[k]] from ext = [-blocks.flat (off-diagonal), diagonal
+            # node blocks.flat, 0]; each off-diagonal slot has exactly one pair
+            m_flat, n_flat = m * dim2, n * dim2
+            gather = np.full(self.nnz, m_flat + n_flat, dtype=np.int64)
+            src = np.arange(m_flat)
+            for s in (self._slot_ij.reshape(-1), self._slot_ji.reshape(-1)):
+                gather[s[s >= 0]] = src[s >= 0]
+            s_d = self._slot_diag.reshape(-1)
+            gather[s_d[s_d >= 0]] = m_flat + np.flatnonzero(s_d >= 0)
+            index_type = np.int32 if m_flat + n_flat < 2**31 - 1 else np.int64
+            self._gather = gather.astype(index_type)
+            # diagonal blocks = incidence [n, m] @ blocks.reshape(m, dim^2)
+            pi, pj = self._pairs
+            self._incidence = sp.csr_matrix(
+                (np.ones(2 * m), (np.concatenate([pi, pj]), np.tile(np.arange(m), 2))),
+                shape=(n, m),
+            )
+        return self._gather, self._incidence
 
     def _mask_for(self, active: NDArray[np.bool_]) -> NDArray[np.int64]:
         """Slots coupling an inactive DOF (zeroed), cached until ``active`` changes."""
@@ -257,12 +305,33 @@ class TangentPattern:
             rows and columns scaled to the mean diagonal.
         """
         dim2 = self._dim * self._dim
+        gather, incidence = self._numpy_maps()
         bm = blocks.reshape(self._m, dim2)
         ext = np.empty(self._m * dim2 + self._n * dim2 + 1)
         np.negative(bm.reshape(-1), out=ext[: self._m * dim2])
-        ext[self._m * dim2 : -1] = (self._incidence @ bm).reshape(-1)
+        ext[self._m * dim2 : -1] = (incidence @ bm).reshape(-1)
         ext[-1] = 0.0
-        data = np.take(ext, self._gather)
+        return self._finish(np.take(ext, gather), active)
+
+    def assemble_response(
+        self, resp: PairResponse, active: NDArray[np.bool_] | None = None
+    ) -> sp.csc_matrix:
+        """Assemble the free-free tangent straight from a pair response (no block array).
+
+        The same matrix as ``assemble(pair_blocks(resp), active)``, in one compiled
+        pass over the pairs when :mod:`pldem.kernels` is enabled.
+        """
+        if not kn.ENABLED:
+            return self.assemble(pair_blocks(resp), active)
+        pi, pj = self._pairs
+        data = kn.tangent_values(
+            pi, pj, resp.F, resp.K, resp.r, resp.p,
+            self._slot_ij, self._slot_ji, self._slot_diag, self.nnz,
+        )  # fmt: skip
+        return self._finish(data, active)
+
+    def _finish(self, data: Array, active: NDArray[np.bool_] | None) -> sp.csc_matrix:
+        """Identity rows for inactive DOFs, then the CSC matrix on the cached pattern."""
         if active is not None and not np.all(active):
             data[self._mask_for(active)] = 0.0
             scale = np.mean(data[self.diag_slot][active]) if np.any(active) else 1.0

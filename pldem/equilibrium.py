@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from .assembly import (
     PairResponse,
     TangentPattern,
-    apply_blocks,
+    apply_tangent,
     internal_force,
     pair_blocks,
     pair_geometry,
@@ -271,18 +271,17 @@ class EquilibriumSolver:
 
     def tangent_solve(
         self,
-        resp,
-        blocks: Array,
+        resp: PairResponse,
         state: State,
         rhs: Array,
         report: NewtonReport,
         rtol: float | None = None,
     ) -> Array:
-        """Solve with the tangent of ``blocks`` at ``state``; an exact tangent that does not
+        """Solve with the tangent of ``resp`` at ``state``; an exact tangent that does not
         factorise is replaced by the paper's clipped one before any shift."""
         active = self.active_dofs(state)
         before = self.linear_solver.stats.get("factorizations", 0)
-        A = self.pattern.assemble(blocks, active)
+        A = self.pattern.assemble_response(resp, active)
         try:
             if np.all(resp.K >= 0):
                 return self.linear_solve(A, rhs, report, rtol)
@@ -294,7 +293,7 @@ class EquilibriumSolver:
                     report.negative_pivots = max(report.negative_pivots, negative_pivots(A))
                 clipped = replace(resp, K=np.maximum(resp.K, 0.0))
                 return self.linear_solve(
-                    self.pattern.assemble(pair_blocks(clipped), active), rhs, report, rtol
+                    self.pattern.assemble_response(clipped, active), rhs, report, rtol
                 )
         finally:
             if self.linear_solver.stats.get("factorizations", 0) != before:
@@ -477,7 +476,6 @@ class EquilibriumSolver:
         if admissible_start and not self._admissible(resp, new.intact):
             report.reason = "start not admissible (a pair at s <= 0)"
             return report
-        blocks: Array | None = None  # pair blocks of resp, formed when a solve needs them
         f = internal_force(model, resp)
         du_c = np.zeros(lay.prescribed.size)
         adaptive = opts.forcing == "adaptive" and control is None
@@ -502,7 +500,8 @@ class EquilibriumSolver:
                     return report
                 increment = report.increments[-1] if report.increments else 0.0
                 gap_ok = control is None or abs(gap) <= opts.rtol * w_scale
-                if rnorm <= opts.rtol * scale and increment <= opts.utol and gap_ok:
+                load_ok = control is not None or not np.any(du_c)  # a partial predictor
+                if rnorm <= opts.rtol * scale and increment <= opts.utol and gap_ok and load_ok:
                     report.converged = True
                     break
                 if report.iterations >= max_iterations:
@@ -511,12 +510,10 @@ class EquilibriumSolver:
                         f"(residual {rnorm / scale:.2e})"
                     )
                     return report
-            if blocks is None:
-                blocks = pair_blocks(resp)
-            if first and control is None and np.any(du_c):
+            if control is None and np.any(du_c):
                 v = np.zeros(model.n_dofs)
                 v[lay.prescribed] = du_c
-                rhs = -(f + apply_blocks(model, blocks, v))[lay.free]  # consistent predictor
+                rhs = -(f + apply_tangent(model, resp, v))[lay.free]  # consistent predictor
             else:
                 rhs = -r_free
             rhs[~active] = 0.0
@@ -528,13 +525,13 @@ class EquilibriumSolver:
                 lin_rtol = eta
             rnorm_prev = rnorm
             try:
-                du_f = self.tangent_solve(resp, blocks, new, rhs, report, lin_rtol)
+                du_f = self.tangent_solve(resp, new, rhs, report, lin_rtol)
                 dlam = 0.0
                 if control is not None:
                     # bordering: du_f = a + b dlam, with b the response to a unit load factor
-                    rhs_b = -apply_blocks(model, blocks, v_bar)[lay.free]
+                    rhs_b = -apply_tangent(model, resp, v_bar)[lay.free]
                     rhs_b[~active] = 0.0
-                    b = self.tangent_solve(resp, blocks, new, rhs_b, report)
+                    b = self.tangent_solve(resp, new, rhs_b, report)
                     denom = float(c_free @ b) + c_pres
                     if abs(denom) < 1e-300:
                         report.reason = "the controlled opening does not respond to the load"
@@ -550,9 +547,10 @@ class EquilibriumSolver:
             du_f[~active] = 0.0
             if control is not None:
                 du_c = dlam * ubar
-            # line search: keep every s > 0 (the predictor's prescribed part applied in
-            # full), and along a descent direction at fixed load require an Armijo decrease
-            # of the potential energy: it globalises Newton through the snap of a crack.
+            # line search: keep every s > 0 (a predictor is cut together with its
+            # prescribed part), and along a descent direction at fixed load require an
+            # Armijo decrease of the potential energy: it globalises Newton through the
+            # snap of a crack.
             energy0 = float(resp.energy.sum())
             fixed_load = not np.any(du_c)
             slope = float(f[lay.free] @ du_f) if fixed_load else 0.0
@@ -564,7 +562,7 @@ class EquilibriumSolver:
             for _ in range(opts.max_line_search):
                 u[:] = base
                 u[lay.free] += alpha * du_f
-                u[lay.prescribed] += (1.0 if control is None else alpha) * du_c
+                u[lay.prescribed] += alpha * du_c
                 with np.errstate(all="ignore"):  # s <= 0 gives inf/nan: rejected just below
                     trial = pair_response(model, new.u, new.intact, clip)
                 if self._admissible(trial, new.intact) and (
@@ -579,15 +577,19 @@ class EquilibriumSolver:
                 return report
             if control is not None:
                 lam += alpha * dlam
+            elif alpha == 1.0:
+                du_c = np.zeros_like(du_c)  # the predictor applied the whole load increment
             else:
-                du_c = np.zeros_like(du_c)  # prescribed part is applied once, by the predictor
+                # a cut predictor applied part of the load (free and prescribed parts
+                # together, so no boundary layer is overstretched); the next iteration
+                # predicts the rest from this state, whose tangent knows the new contacts
+                du_c = model.prescribed_displacement(load_factor) - u[lay.prescribed]
             first = False
             report.iterations += 1
             self.total_iterations += 1
             u_ref = max(float(np.linalg.norm(u[lay.free])), u_scale_floor)
             report.increments.append(alpha * float(np.linalg.norm(du_f)) / u_ref)
             resp = trial  # the line search evaluated the accepted point
-            blocks = None
             f = internal_force(model, resp)
         new.load_factor = float(load_factor) if control is None else lam
         new.extra["response"] = resp if not clip else pair_response(model, new.u, new.intact)

@@ -1,6 +1,7 @@
 """Newton: quadratic convergence, consistent predictor, line search, bad tangents."""
 
 import numpy as np
+import pytest
 from _builders import tension_plate
 
 from pldem import EquilibriumSolver, NewtonOptions, initial_state
@@ -59,3 +60,32 @@ def test_singular_tangent_is_handled_by_the_documented_fallback():
         if name == "cholmod":  # CHOLMOD detects the zero pivot; the shift then solves it
             assert rep.shifts > 0
         np.testing.assert_allclose(rep.state.u[1], [0.5e-3, 0.0], atol=1e-12)
+
+
+def test_predictor_that_closes_a_contact_is_cut_with_its_load():
+    """A-B bonded, B-C across a crack, touching. Pushing A by 1.5 times the contact's range:
+    the linear predictor (no contact stiffness yet) drives B into C (s < 0), so it is cut
+    together with A's motion, and the next predictor, which sees the contact, finishes."""
+    from pldem import DirichletSet, LennardJonesLaw, Particles, build_model, find_pairs
+    from pldem.assembly import pair_response
+
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0]])
+    particles = Particles(x, 0.5, 1.0, "custom", 1.0)
+    law = LennardJonesLaw(K0=100.0, n=2.0, critical_strain=1e-3)
+    pairs = find_pairs(particles, 2.5, [np.array([[1.5, -1.0], [1.5, 1.0]])])
+    assert pairs.count == 2 and pairs.bonded.tolist() == [True, False]
+    model0 = build_model(particles, pairs, law, [])
+    push = 1.5 * float(model0.constants.contact_s[1])  # the contact's range to s = 0 is s_c
+    sets = [
+        DirichletSet("A", [0], (0, 1), (push, 0.0)),
+        DirichletSet("B", [1], (1,), (0.0,)),
+        DirichletSet("C", [2], (0, 1), (0.0, 0.0)),
+    ]
+    model = build_model(particles, pairs, law, sets)
+    rep = EquilibriumSolver(model, "splu").solve(initial_state(model), 1.0)
+    assert rep.converged, rep.reason
+    resp = pair_response(model, rep.state.u, rep.state.intact)
+    assert resp.in_contact[1] and np.all(resp.s > 0)
+    # B in equilibrium: the compressed bond pushes exactly as hard as the contact resists
+    assert resp.F[0] < 0 and resp.F[0] == pytest.approx(resp.F[1], rel=1e-8)
+    assert rep.state.u[0, 0] == push

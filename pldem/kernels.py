@@ -1,0 +1,203 @@
+"""Compiled pair loops: the hot passes of :mod:`pldem.assembly`, one sweep over the pairs each.
+
+Contract
+--------
+Each kernel is the compiled twin of a numpy expression in :mod:`pldem.assembly`
+(which stays the readable reference and the fallback) and returns the same
+values; ``tests/test_kernels.py`` checks that they agree.  A numpy pass over
+``m`` pairs streams every temporary through memory; at 1e5-1e6 particles the
+Newton iteration is bound by that traffic, not by arithmetic, so one loop that
+keeps a pair in registers is several times faster.
+
+* :func:`pair_sweep` -- lengths ``r`` [m], elongations ``e`` [m], shifted
+  distances ``s`` [m], unit vectors ``p`` [m, dim] and, for intact bonds, the
+  Lennard-Jones force, stiffness and stored energy (Eqs. 11-13), written into
+  caller-owned arrays.
+* :func:`scatter_force` -- ``f = dPhi/du`` [n, dim] from ``F p``.
+* :func:`tangent_values` -- the CSC values of the free-free tangent straight
+  from ``(F, K, r, p)``, through the slot maps of
+  :class:`~pldem.assembly.TangentPattern` (no [m, dim, dim] block array).
+* :func:`tangent_product` -- the matrix-free product of the full tangent.
+
+Loops run in pair order and sum each node's contributions in increasing pair
+index, as the numpy path does, so results do not depend on thread counts and
+runs stay bit-identical.  numba compiles them on first use and caches the
+machine code next to this file.  Without numba (or with ``PLDEM_KERNELS=numpy``)
+:data:`ENABLED` is false and :mod:`pldem.assembly` uses its numpy passes.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+try:  # numba is a dependency; a platform without a wheel keeps the numpy passes
+    import numba
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only where numba cannot install
+    numba = None
+    HAVE_NUMBA = False
+
+ENABLED = HAVE_NUMBA and os.environ.get("PLDEM_KERNELS", "numba").lower() != "numpy"
+
+
+def _jit(fn):
+    """``numba.njit`` with the on-disk cache; the plain function when numba is absent."""
+    if not HAVE_NUMBA:
+        return fn
+    # error_model="numpy": x / 0 gives inf or nan (rejected by the line search), as in numpy
+    return numba.njit(cache=True, nogil=True, error_model="numpy")(fn)
+
+
+@_jit
+def pair_sweep(u, i, j, d0, L, r0, r0_other, R, intact, K0, n, n_int, clip,
+               r, e, s, p, F, K, energy):  # fmt: skip
+    """Geometry of every pair and the cohesive law of the intact ones, in one loop.
+
+    Parameters
+    ----------
+    u : ndarray, shape [n, dim]
+        Displacements (mm).
+    i, j : ndarray of int, shape [m]
+    d0 : ndarray, shape [m, dim]
+        Reference offsets ``X_j - X_i`` (mm).
+    L, r0, r0_other, R : ndarray, shape [m]
+        Reference lengths, hard cores of the bond (intact) and of the contact law
+        (others), and well distances ``R`` (mm): ``s = e + (L - r0)``.
+    intact : ndarray of bool, shape [m]
+    K0, n : float
+        Law parameters (N/mm, exponent).
+    n_int : int
+        ``n`` when it is a positive integer (rational evaluation), else 0.
+    clip : bool
+        Replace ``K`` by ``max(K, 0)`` (the paper's tangent).
+    r, e, s, F, K, energy : ndarray, shape [m]; p : ndarray, shape [m, dim]
+        Outputs (mm, mm, mm, N, N/mm, N mm); ``F, K, energy`` are 0 off intact bonds.
+    """
+    m, dim = d0.shape
+    for k in range(m):
+        a, b = i[k], j[k]
+        rr = 0.0
+        dot = 0.0
+        for c in range(dim):
+            du = u[b, c] - u[a, c]
+            dc = d0[k, c] + du
+            rr += dc * dc
+            dot += (d0[k, c] + dc) * du
+            p[k, c] = dc
+        rr = math.sqrt(rr)
+        # r - L as (d0 + d).du / (r + L): full precision at tiny strains
+        ek = dot / (rr + L[k])
+        r[k] = rr
+        e[k] = ek
+        for c in range(dim):
+            p[k, c] /= rr
+        if not intact[k]:
+            s[k] = ek + (L[k] - r0_other[k])
+            F[k] = 0.0
+            K[k] = 0.0
+            energy[k] = 0.0
+            continue
+        sk = ek + (L[k] - r0[k])
+        s[k] = sk
+        Rk = R[k]
+        x = ek / Rk  # s = R (1 + x) for a bond: the elongation is s - R exactly
+        if n_int > 0:
+            # q = (R/s)^n = (1+x)^-n and 1 - q = x sum_{l<n} (1+x)^l / (1+x)^n: no cancellation
+            y = 1.0 + x
+            yn = 1.0
+            geo = 0.0
+            for _ in range(n_int):
+                geo += yn
+                yn *= y
+            q = 1.0 / yn
+            w = x * geo * q
+        else:
+            t = -n * math.log1p(x)
+            q = math.exp(t)
+            w = -math.expm1(t)
+        D = K0 * Rk * Rk / (2.0 * n * n)
+        cf = (2.0 * n) * D / sk
+        F[k] = cf * q * w
+        kk = cf / sk * q * ((2.0 * n + 1.0) * q - (n + 1.0))
+        K[k] = max(kk, 0.0) if clip else kk
+        energy[k] = D * w * w
+
+
+@_jit
+def scatter_force(i, j, F, p, n):
+    """Internal force ``f`` [n, dim] (N): ``+F p`` on ``j``, ``-F p`` on ``i`` of each pair."""
+    m, dim = p.shape
+    f = np.zeros((n, dim))
+    for k in range(m):
+        Fk = F[k]
+        if Fk == 0.0:
+            continue
+        for c in range(dim):
+            t = Fk * p[k, c]
+            f[j[k], c] += t
+            f[i[k], c] -= t
+    return f
+
+
+@_jit
+def tangent_values(i, j, F, K, r, p, slot_ij, slot_ji, slot_diag, nnz):
+    """CSC values [nnz] of the free-free tangent from the pair blocks ``K p p^T + F/r (I - p p^T)``.
+
+    ``slot_ij[k, a, b]`` is the slot of (row ``(i_k, a)``, column ``(j_k, b)``),
+    ``slot_ji`` the transposed position and ``slot_diag[v, a, b]`` node ``v``'s
+    diagonal block; -1 marks a prescribed DOF.  Off-diagonal slots take
+    ``-k_e`` (one pair each), diagonal ones sum ``k_e`` over the node's pairs.
+    """
+    m, dim = p.shape
+    data = np.zeros(nnz)
+    for k in range(m):
+        g = F[k] / r[k]
+        kg = K[k] - g
+        a_node, b_node = i[k], j[k]
+        for a in range(dim):
+            for b in range(dim):
+                v = kg * (p[k, a] * p[k, b])
+                if a == b:
+                    v += g
+                t = slot_ij[k, a, b]
+                if t >= 0:
+                    data[t] = -v
+                t = slot_ji[k, a, b]
+                if t >= 0:
+                    data[t] = -v
+                t = slot_diag[a_node, a, b]
+                if t >= 0:
+                    data[t] += v
+                t = slot_diag[b_node, a, b]
+                if t >= 0:
+                    data[t] += v
+    return data
+
+
+@_jit
+def tangent_product(i, j, F, K, r, p, v):
+    """Full tangent times ``v`` [n, dim] without forming it; returns [n, dim]."""
+    m, dim = p.shape
+    out = np.zeros(v.shape)
+    t = np.empty(dim)
+    for k in range(m):
+        a_node, b_node = i[k], j[k]
+        g = F[k] / r[k]
+        kg = K[k] - g
+        proj = 0.0
+        for c in range(dim):
+            proj += p[k, c] * (v[b_node, c] - v[a_node, c])
+        for c in range(dim):
+            t[c] = kg * p[k, c] * proj + g * (v[b_node, c] - v[a_node, c])
+            out[b_node, c] += t[c]
+            out[a_node, c] -= t[c]
+    return out
+
+
+def integer_exponent(n: float) -> int:
+    """``n`` as an int when it is a small positive integer (the rational path), else 0."""
+    return int(n) if float(n).is_integer() and 1 <= n <= 16 else 0
