@@ -314,19 +314,29 @@ class TangentPattern:
         return self._finish(np.take(ext, gather), active)
 
     def assemble_response(
-        self, resp: PairResponse, active: NDArray[np.bool_] | None = None
+        self,
+        resp: PairResponse,
+        active: NDArray[np.bool_] | None = None,
+        out: Array | None = None,
     ) -> sp.csc_matrix:
         """Assemble the free-free tangent straight from a pair response (no block array).
 
         The same matrix as ``assemble(pair_blocks(resp), active)``, in one compiled
-        pass over the pairs when :mod:`pldem.kernels` is enabled.
+        pass over the pairs when :mod:`pldem.kernels` is enabled.  ``out`` [nnz]
+        receives the values (and is the returned matrix's ``data``): a caller
+        that reuses one buffer must be done with the previous matrix.
         """
         if not kn.ENABLED:
-            return self.assemble(pair_blocks(resp), active)
+            A = self.assemble(pair_blocks(resp), active)
+            if out is not None:
+                out[:] = A.data
+                A.data = out
+            return A
+        data = np.empty(self.nnz) if out is None else out
         pi, pj = self._pairs
-        data = kn.tangent_values(
+        kn.tangent_values(
             pi, pj, resp.F, resp.K, resp.r, resp.p,
-            self._slot_ij, self._slot_ji, self._slot_diag, self.nnz,
+            self._slot_ij, self._slot_ji, self._slot_diag, data,
         )  # fmt: skip
         return self._finish(data, active)
 

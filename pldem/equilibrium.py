@@ -230,6 +230,7 @@ class EquilibriumSolver:
         # bonds broken since can be downdated out of its kept factor
         self._factor_intact: NDArray[np.bool_] | None = None
         self._factor_active: NDArray[np.bool_] | None = None
+        self._tangent_values: Array | None = None
 
     # -- pieces -----------------------------------------------------------------
     def near_nullspace(self) -> Array:
@@ -281,7 +282,11 @@ class EquilibriumSolver:
         factorise is replaced by the paper's clipped one before any shift."""
         active = self.active_dofs(state)
         before = self.linear_solver.stats.get("factorizations", 0)
-        A = self.pattern.assemble_response(resp, active)
+        # one buffer for every tangent: a matrix lives for this call only (the linear
+        # solvers copy what they keep), and a fresh 1e7-entry array costs page faults
+        if self._tangent_values is None:
+            self._tangent_values = np.empty(self.pattern.nnz)
+        A = self.pattern.assemble_response(resp, active, self._tangent_values)
         try:
             if np.all(resp.K >= 0):
                 return self.linear_solve(A, rhs, report, rtol)
@@ -293,7 +298,10 @@ class EquilibriumSolver:
                     report.negative_pivots = max(report.negative_pivots, negative_pivots(A))
                 clipped = replace(resp, K=np.maximum(resp.K, 0.0))
                 return self.linear_solve(
-                    self.pattern.assemble_response(clipped, active), rhs, report, rtol
+                    self.pattern.assemble_response(clipped, active, self._tangent_values),
+                    rhs,
+                    report,
+                    rtol,
                 )
         finally:
             if self.linear_solver.stats.get("factorizations", 0) != before:

@@ -144,16 +144,24 @@ def scatter_force(i, j, F, p, n):
 
 
 @_jit
-def tangent_values(i, j, F, K, r, p, slot_ij, slot_ji, slot_diag, nnz):
-    """CSC values [nnz] of the free-free tangent from the pair blocks ``K p p^T + F/r (I - p p^T)``.
+def tangent_values(i, j, F, K, r, p, slot_ij, slot_ji, slot_diag, data):
+    """CSC values of the free-free tangent from the pair blocks ``K p p^T + F/r (I - p p^T)``.
 
     ``slot_ij[k, a, b]`` is the slot of (row ``(i_k, a)``, column ``(j_k, b)``),
     ``slot_ji`` the transposed position and ``slot_diag[v, a, b]`` node ``v``'s
     diagonal block; -1 marks a prescribed DOF.  Off-diagonal slots take
-    ``-k_e`` (one pair each), diagonal ones sum ``k_e`` over the node's pairs.
+    ``-k_e`` (each belongs to exactly one pair), diagonal ones sum ``k_e`` over
+    the node's pairs.  Every slot of the pattern is written, so ``data`` [nnz]
+    needs no initialisation: a reused buffer saves the page faults of a fresh
+    array, which cost as much as the loop itself.
     """
     m, dim = p.shape
-    data = np.zeros(nnz)
+    for v in range(slot_diag.shape[0]):
+        for a in range(dim):
+            for b in range(dim):
+                t = slot_diag[v, a, b]
+                if t >= 0:
+                    data[t] = 0.0
     for k in range(m):
         g = F[k] / r[k]
         kg = K[k] - g
@@ -175,7 +183,6 @@ def tangent_values(i, j, F, K, r, p, slot_ij, slot_ji, slot_diag, nnz):
                 t = slot_diag[b_node, a, b]
                 if t >= 0:
                     data[t] += v
-    return data
 
 
 @_jit

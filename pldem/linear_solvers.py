@@ -220,7 +220,7 @@ class CholmodSolver(LinearSolver):
     the same factor.
 
     threads_above : int
-        Factorisations of matrices with at most this many stored entries run
+        Factorisations and solves of matrices with at most this many stored entries run
         on one BLAS thread (measured: equal speed at 2e5 entries, 1.7x slower
         with two threads on a busy machine at 8e5); larger ones use all threads
         (1.8x faster at 3.2e6 entries, 2D, on 2 cores; 3D tangents are far
@@ -283,6 +283,16 @@ class CholmodSolver(LinearSolver):
             and np.array_equal(indices, A.indices)
         )
 
+    def _threads(self, A: sp.csc_matrix) -> int | None:
+        """BLAS threads for ``A``: one up to ``threads_above`` entries, else the default.
+
+        Small factorisations and solves gain nothing from threads and lose a lot
+        to a busy machine; large ones gain (1.6e5 particles: factor 5.1 -> 2.9 s,
+        triangular solves 0.127 -> 0.108 s on 2 cores).  The choice depends on the
+        size only, so runs stay deterministic.
+        """
+        return 1 if A.nnz <= self.threads_above else None
+
     def factorize(self, A: sp.csc_matrix) -> Any:
         """Numeric factorisation of ``A`` (analysing its pattern if new); returns the factor."""
         A = sp.csc_matrix(A)
@@ -298,9 +308,7 @@ class CholmodSolver(LinearSolver):
                 self._pattern_seen = (A.indptr, A.indices)
                 self.stats["analyses"] += 1
             try:
-                # small factorisations gain nothing from BLAS threads and lose a lot to a
-                # busy machine; the choice depends on the size only (deterministic)
-                with blas_threads(1 if A.nnz <= self.threads_above else None):
+                with blas_threads(self._threads(A)):
                     self._analysis.cholesky_inplace(A)
             except self._cholmod.CholmodNotPositiveDefiniteError as exc:
                 raise NotPositiveDefiniteError(str(exc)) from exc
@@ -345,7 +353,7 @@ class CholmodSolver(LinearSolver):
             return None
         tol = self.reuse_rtol if rtol is None else max(float(rtol), self.reuse_rtol)
         t0 = time.perf_counter()
-        with blas_threads(1):
+        with blas_threads(self._threads(A)):
             x, its, ok = preconditioned_cg(
                 A, b, self.factor.solve_A, tol, self.reuse_max_iterations
             )
@@ -424,7 +432,7 @@ class CholmodSolver(LinearSolver):
             return x
         factor = self.factorize(A)
         t0 = time.perf_counter()
-        with blas_threads(1):
+        with blas_threads(self._threads(A)):
             x = factor.solve_A(b)
         self.stats["solves"] += 1
         self.stats["solve_time"] += time.perf_counter() - t0
