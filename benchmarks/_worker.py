@@ -26,7 +26,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _lammps  # noqa: E402
 from _plates import box3d, cracked_plate, plate_spacing_for  # noqa: E402
 
-from pldem.assembly import TangentPattern, internal_force, pair_blocks, pair_response  # noqa: E402
+from pldem import kernels  # noqa: E402
+from pldem.assembly import TangentPattern, internal_force, pair_response  # noqa: E402
 from pldem.equilibrium import EquilibriumSolver, NewtonOptions  # noqa: E402
 from pldem.fracture import find_fragments  # noqa: E402
 from pldem.loading import FractureOptions, LoadHistoryRunner  # noqa: E402
@@ -231,14 +232,16 @@ def run(args) -> dict:
     # -- components at the converged L2 state ------------------------------------------------
     u2, intact2 = state2.u, state2.intact
     comp = {}
+    # what a Newton iteration does: evaluate the pairs, assemble the tangent values into
+    # the solver's reused buffer, sum the forces
+    comp["kernels"] = "numba" if kernels.ENABLED else "numpy"
     comp["pair_response"] = best_of(lambda: pair_response(model, u2, intact2, False), 3)
     resp = pair_response(model, u2, intact2, False)
-    comp["pair_blocks"] = best_of(lambda: pair_blocks(resp), 3)
-    blocks = pair_blocks(resp)
-    comp["assemble"] = best_of(lambda: pattern.assemble(blocks), 3)
+    buffer = np.empty(pattern.nnz)
+    comp["assemble"] = best_of(lambda: pattern.assemble_response(resp, None, buffer), 3)
     comp["internal_force"] = best_of(lambda: internal_force(model, resp), 3)
-    comp["assembly_total"] = comp["pair_response"] + comp["pair_blocks"] + comp["assemble"]
-    A = pattern.assemble(blocks)
+    comp["assembly_total"] = comp["pair_response"] + comp["assemble"]
+    A = pattern.assemble_response(resp)
     b = np.ones(A.shape[0])
     try:
         if args.no_cholmod_components:

@@ -8,7 +8,7 @@ the paper's cracked plate at a finer spacing (``_plates.py``), finds a load step
 below the first break, and measures
 
 * the model: particles, bonds, tangent nnz, pattern build time, assembly time
-  (pair_response + pair_blocks + assemble), one CHOLMOD analysis / numeric
+  (pair_response + tangent values, compiled kernels), one CHOLMOD analysis / numeric
   factorisation / solve, factor nnz and GFLOP/s (flops = sum_j c_j^2 over the
   column counts of L);
 * one load step L1 -> L2 and one re-equilibration after removing the 20 most
@@ -147,8 +147,8 @@ def size_table(res: dict, dgemm: float) -> str:
         ("free DOFs / tangent nnz", f"{res['dofs_free']:,} / {res['tangent_nnz']:,}"),
         ("build (lattice+pairs+calibration) / pattern build", f"{fmt(res['build_time'])} s / {fmt(res['pattern_time'])} s"),
         (
-            "assembly: pair_response + pair_blocks + assemble",
-            f"{fmt(c.get('pair_response'))} + {fmt(c.get('pair_blocks'))} + {fmt(c.get('assemble'))}"
+            f"assembly: pair_response + tangent values ({c.get('kernels', 'numpy')})",
+            f"{fmt(c.get('pair_response'))} + {fmt(c.get('assemble'))}"
             f" = {fmt(c.get('assembly_total'))} s",
         ),
         ("internal_force", f"{fmt(c.get('internal_force'))} s"),

@@ -220,7 +220,7 @@ class CholmodSolver(LinearSolver):
     the same factor.
 
     threads_above : int
-        Factorisations and solves of matrices with at most this many stored entries run
+        Factorisations of matrices with at most this many stored entries run
         on one BLAS thread (measured: equal speed at 2e5 entries, 1.7x slower
         with two threads on a busy machine at 8e5); larger ones use all threads
         (1.8x faster at 3.2e6 entries, 2D, on 2 cores; 3D tangents are far
@@ -284,12 +284,15 @@ class CholmodSolver(LinearSolver):
         )
 
     def _threads(self, A: sp.csc_matrix) -> int | None:
-        """BLAS threads for ``A``: one up to ``threads_above`` entries, else the default.
+        """BLAS threads of a factorisation of ``A``: one up to ``threads_above`` entries.
 
-        Small factorisations and solves gain nothing from threads and lose a lot
-        to a busy machine; large ones gain (1.6e5 particles: factor 5.1 -> 2.9 s,
-        triangular solves 0.127 -> 0.108 s on 2 cores).  The choice depends on the
-        size only, so runs stay deterministic.
+        Small factorisations gain nothing from threads and lose a lot to a busy
+        machine; large ones gain (1.6e5 particles: 5.1 -> 2.9 s on 2 cores).
+        Triangular solves always run on one thread: alone they were 15% faster
+        on two (0.127 -> 0.108 s at 1.6e5), but OpenBLAS's threads keep spinning
+        after each call and took the cores from the CG and pair loops around
+        them, which made load steps at 4e4 up to 3x slower.  The choice depends
+        on the size only, so runs stay deterministic.
         """
         return 1 if A.nnz <= self.threads_above else None
 
@@ -353,7 +356,7 @@ class CholmodSolver(LinearSolver):
             return None
         tol = self.reuse_rtol if rtol is None else max(float(rtol), self.reuse_rtol)
         t0 = time.perf_counter()
-        with blas_threads(self._threads(A)):
+        with blas_threads(1):  # see _threads: solves stay on one thread
             x, its, ok = preconditioned_cg(
                 A, b, self.factor.solve_A, tol, self.reuse_max_iterations
             )
@@ -432,7 +435,7 @@ class CholmodSolver(LinearSolver):
             return x
         factor = self.factorize(A)
         t0 = time.perf_counter()
-        with blas_threads(self._threads(A)):
+        with blas_threads(1):
             x = factor.solve_A(b)
         self.stats["solves"] += 1
         self.stats["solve_time"] += time.perf_counter() - t0
