@@ -346,4 +346,7 @@ class TangentPattern:
             data[self._mask_for(active)] = 0.0
             scale = np.mean(data[self.diag_slot][active]) if np.any(active) else 1.0
             data[self.diag_slot[~active]] = scale
-        return sp.csc_matrix((data, self.indices, self._indptr32), shape=(self.n, self.n))
+        A = sp.csc_matrix((data, self.indices, self._indptr32), shape=(self.n, self.n))
+        # rows ascend within every column by construction: spare CHOLMOD's check (a pass)
+        A.has_sorted_indices = True
+        return A

@@ -479,6 +479,7 @@ class EquilibriumSolver:
             w_scale = max(abs(opening), model.particles.spacing * model.law.critical_strain)
 
         self._downdate_broken(new)
+        energy_floor = self._energy_floor(new.intact)  # bond states are fixed during the solve
         with np.errstate(all="ignore"):  # an inadmissible start is rejected just below
             resp = pair_response(model, new.u, new.intact, clip)
         if admissible_start and not self._admissible(resp, new.intact):
@@ -563,7 +564,7 @@ class EquilibriumSolver:
             fixed_load = not np.any(du_c)
             slope = float(f[lay.free] @ du_f) if fixed_load else 0.0
             # pair energies are Phi + D with D >> Phi near rest: their round-off is ~eps * sum D
-            noise = 1e-12 * (self._energy_floor(new.intact) + float(np.abs(resp.energy).sum()))
+            noise = 1e-12 * (energy_floor + float(np.abs(resp.energy).sum()))
             check_energy = slope < 0.0 and abs(slope) > noise
             alpha = 1.0
             base = u.copy()

@@ -186,6 +186,20 @@ def preconditioned_cg(
     return x, maxiter, False
 
 
+def _same_memory(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether ``a`` and ``b`` view the same memory the same way (so equal, without a pass).
+
+    scipy wraps the arrays handed to ``csc_matrix`` in new views, so identity
+    fails; the caller keeps ``b`` alive, so its address cannot be reused.
+    """
+    return (
+        a.__array_interface__["data"][0] == b.__array_interface__["data"][0]
+        and a.shape == b.shape
+        and a.dtype == b.dtype
+        and a.strides == b.strides
+    )
+
+
 class CholmodSolver(LinearSolver):
     """CHOLMOD Cholesky: symbolic analysis once per pattern, numeric refactor in place.
 
@@ -274,7 +288,9 @@ class CholmodSolver(LinearSolver):
         if self._pattern is None:
             return False
         indptr, indices = self._pattern
-        if A.indices is self._pattern_seen[1] and A.indptr is self._pattern_seen[0]:
+        if _same_memory(A.indices, self._pattern_seen[1]) and _same_memory(
+            A.indptr, self._pattern_seen[0]
+        ):
             return True  # the cached pattern's own arrays (every TangentPattern.assemble)
         return (
             indptr.shape == A.indptr.shape

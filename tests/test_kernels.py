@@ -84,6 +84,15 @@ def test_force_tangent_and_product_match_numpy(monkeypatch, arrangement, upper, 
     # same operations in the same order: the compiled assembly is bit-identical
     np.testing.assert_array_equal(A.data, B.data)
     np.testing.assert_array_equal(A.indices, B.indices)
+    # the pattern claims sorted rows in every column (no check pass): it must be true
+    rows_step = np.diff(A.indices.astype(np.int64))
+    starts = A.indptr[1:-1]
+    assert np.all(np.delete(rows_step, starts[(starts > 0) & (starts < A.nnz)] - 1) > 0)
+    # into a reused buffer (the Newton solver's): every slot is rewritten, none kept
+    buffer = np.full(pattern.nnz, np.nan)
+    C = pattern.assemble_response(resp, active, buffer)
+    assert np.shares_memory(C.data, buffer)
+    np.testing.assert_array_equal(C.data, B.data)
     v = np.random.default_rng(1).normal(size=model.n_dofs)
     w = apply_tangent(model, resp, v)
     w_ref = apply_blocks(model, pair_blocks(resp), v)
