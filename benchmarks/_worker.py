@@ -161,7 +161,8 @@ def run(args) -> dict:
 
     # -- find a load step below the first break ------------------------------------------
     solvers = [s for s in args.solvers.split(",") if s]
-    main = solvers[0]
+    # the first solver that runs drives the probe and the path (a skipped one must not)
+    main = next((s for s in solvers if s not in args.skip_solver), solvers[0])
     def spec(name):
         """A solver name, with the AMG hierarchy kept across solves if asked."""
         if name == "amg" and args.amg_rebuild_every > 1:

@@ -247,7 +247,7 @@ def summary(results: list[dict], dgemm: float) -> str:
     for res in results:
         if "particles" not in res or "step" not in res:
             continue
-        main = next(iter(res["step"]))
+        main = next((k for k, v in res["step"].items() if "time" in v), next(iter(res["step"])))
         st, rq = res["step"].get(main, {}), res.get("reeq", {}).get(main, {})
         c = res.get("components", {})
         fac = c.get("cholmod_factor")
@@ -260,6 +260,9 @@ def summary(results: list[dict], dgemm: float) -> str:
             if key not in peer:
                 return str(peer.get("skipped", peer.get("error", "-")))[:40]
             conv = peer.get("converged", True)
+            reason = str(peer.get("reason", ""))
+            if not conv and reason and not reason.startswith("no convergence"):
+                return f"failed after {peer[key]:.0f} s ({reason[:45]})"
             return f"{peer[key] / base:.1f}x" + ("" if conv else " (not conv., lower bound)")
 
         lr = ", ".join(

@@ -233,6 +233,13 @@ class CholmodSolver(LinearSolver):
     last factorised plus the modifications since) lets a resumed run rebuild
     the same factor.
 
+    update_max_nnz : int
+        Up/downdates (:meth:`modify`) only for tangents with at most this many
+        stored entries.  The update works on a copy of the factor (to keep the
+        supernodal analysis), which doubles the factor's memory: at 1e6
+        particles (8e7 entries) the copy took the peak to 23.0 GiB.  Above the
+        limit the bonds broken since the factorisation stay in it and the
+        reused-factor CG absorbs them (or refactorises).
     threads_above : int
         Factorisations of matrices with at most this many stored entries run
         on one BLAS thread (measured: equal speed at 2e5 entries, 1.7x slower
@@ -256,8 +263,10 @@ class CholmodSolver(LinearSolver):
         reuse_max_iterations: int = 12,
         refresh_iterations: int = 6,
         threads_above: int = 1_000_000,
+        update_max_nnz: int = 40_000_000,
     ) -> None:
         super().__init__()
+        self.update_max_nnz = int(update_max_nnz)
         self.reuse = bool(reuse)
         self.refresh_iterations = int(refresh_iterations)
         self.threads_above = int(threads_above)
@@ -345,6 +354,8 @@ class CholmodSolver(LinearSolver):
         """
         if self.factor is None or C.shape[1] == 0:
             return self.factor is not None
+        if self._source is not None and self._source.size > self.update_max_nnz:
+            return False  # keep the factor as it is: a copy would not fit comfortably
         C = sp.csc_matrix(C)
         t0 = time.perf_counter()
         try:

@@ -135,6 +135,19 @@ def test_reequilibration_after_removal_downdates_instead_of_refactorising(cracke
     assert _relative(rep.state.u, ref.solve(trial, state.load_factor).state.u) < 1e-7
 
 
+def test_large_factors_keep_broken_bonds_and_still_converge(cracked):
+    """Above update_max_nnz no copy of the factor is made: CG on it absorbs the removal."""
+    model, eq, state, trial, _ = _removal_setup(cracked)
+    eq.linear_solver.update_max_nnz = 0  # every tangent counts as large
+    st = eq.linear_solver.stats
+    before = dict(st)
+    rep = eq.solve(trial, state.load_factor)
+    assert rep.converged, rep.reason
+    assert st["modifications"] == before["modifications"]
+    ref = EquilibriumSolver(model, "splu", NewtonOptions(forcing="exact"))
+    assert _relative(rep.state.u, ref.solve(trial, state.load_factor).state.u) < 1e-7
+
+
 def test_snapshot_restore_rebuilds_the_factor_bit_for_bit(cracked):
     model, eq, state, trial, _ = _removal_setup(cracked)
     eq._downdate_broken(trial)  # the kept factor now carries two modifications
