@@ -26,10 +26,7 @@ from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions, StepRe
 from .model import Model, build_model
 from .pair_laws import LennardJonesLaw
 from .particles import Particles, lattice_box
-from .runtime import configure_numpy_allocations
 from .state import State, initial_state
-
-configure_numpy_allocations()  # before any large array is made: see pldem/runtime.py
 
 __version__ = "0.1.0"
 

@@ -62,6 +62,7 @@ from .linear_solvers import (
     rigid_body_modes,
 )
 from .model import Model
+from .runtime import hugepage_advice
 from .state import State
 
 Array = NDArray[np.float64]
@@ -451,7 +452,12 @@ class EquilibriumSolver:
         """
         return self._newton(state, control=control, opening=opening)
 
-    def _newton(
+    def _newton(self, state: State, *args, **kwargs) -> NewtonReport:
+        """:meth:`_iterate` with numpy's hugepage advice off (see :mod:`pldem.runtime`)."""
+        with hugepage_advice(False):
+            return self._iterate(state, *args, **kwargs)
+
+    def _iterate(
         self,
         state: State,
         load_factor: float | None = None,
