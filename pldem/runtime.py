@@ -5,8 +5,9 @@ Contract
 :func:`hugepage_advice` is a context manager that sets numpy's
 ``madvise(MADV_HUGEPAGE)`` on large new arrays for its duration and restores
 the previous setting after; it does nothing when the user chose with the
-``NUMPY_MADVISE_HUGEPAGE`` environment variable.  The Newton solver runs with
-the advice off; dynamic relaxation keeps numpy's default (on).
+``NUMPY_MADVISE_HUGEPAGE`` environment variable.  The serial Newton solver
+(:class:`pldem.equilibrium.EquilibriumSolver`) runs with the advice off;
+dynamic relaxation keeps numpy's default (on).
 
 Why: a Newton iteration allocates a dozen pair arrays of ``8 m`` bytes each
 (``m`` pairs).  On Linux with transparent hugepages in ``defrag = madvise``

@@ -15,7 +15,7 @@ from pldem.assembly import (
 )
 from pldem.pair_laws import lj_force, lj_stiffness
 
-pytestmark = pytest.mark.skipif(not kn.HAVE_NUMBA, reason="numba is a dependency")
+pytestmark = pytest.mark.skipif(not kn.HAVE_NUMBA, reason="numba missing (a dependency)")
 
 CASES = [
     ("square", (6.0, 4.0), 2.0),
