@@ -224,9 +224,11 @@ def run_minimize(
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=workdir, capture_output=True, text=True, timeout=timeout)
     wall = time.perf_counter() - t0
-    log = open(os.path.join(workdir, "log.lammps")).read() if os.path.exists(
-        os.path.join(workdir, "log.lammps")
-    ) else ""
+    log = (
+        open(os.path.join(workdir, "log.lammps")).read()
+        if os.path.exists(os.path.join(workdir, "log.lammps"))
+        else ""
+    )
     if proc.returncode != 0:
         tail = (log[-1500:] + proc.stdout[-500:] + proc.stderr[-500:]).strip()
         raise RuntimeError(f"lmp failed ({proc.returncode}): {tail}")

@@ -57,7 +57,9 @@ def residual_scale(model, state) -> tuple[float, float]:
     f = internal_force(model, resp)
     act = np.repeat(state.active, model.dim)[lay.free]
     r = f[lay.free][act]
-    return float(np.linalg.norm(r)), max(float(np.linalg.norm(f[lay.prescribed])), model.force_scale)
+    return float(np.linalg.norm(r)), max(
+        float(np.linalg.norm(f[lay.prescribed])), model.force_scale
+    )
 
 
 def best_of(fn, repeat: int) -> float:
@@ -101,10 +103,13 @@ def load_sequence(model, solver_spec, L2: float) -> dict:
     """
     targets = np.arange(1, int(round(2 * L2 / STEP)) + 1) * (0.5 * STEP)
     eq = EquilibriumSolver(model, solver_spec)
-    runner = LoadHistoryRunner(model, targets, equilibrium=eq, fracture=FractureOptions(enabled=False))
+    runner = LoadHistoryRunner(
+        model, targets, equilibrium=eq, fracture=FractureOptions(enabled=False)
+    )
     times, its = [], []
     st = eq.linear_solver.stats
     f0 = st.get("factorizations", 0)
+    cg0 = st.get("iterations", 0)
     t0 = time.perf_counter()
     for rec, _ in runner.steps():
         t1 = time.perf_counter()
@@ -112,6 +117,7 @@ def load_sequence(model, solver_spec, L2: float) -> dict:
         its.append(rec.newton_iterations)
         if len(times) == 1:
             f0 = st.get("factorizations", 0)
+            cg0 = st.get("iterations", 0)
         t0 = t1
     later = times[1:]
     return {
@@ -121,6 +127,9 @@ def load_sequence(model, solver_spec, L2: float) -> dict:
         "newton_iterations": its,
         "mean_time_after_first": float(np.mean(later)) if later else float("nan"),
         "factorizations_after_first": int(st.get("factorizations", 0) - f0),
+        # preconditioner applications (triangular solve pairs) of the reused-factor CG,
+        # plus one solve per factorisation: the floor of a step that never refactorises
+        "cg_iterations_after_first": int(st.get("iterations", 0) - cg0),
         "stopped": runner.stopped_reason,
     }
 
@@ -163,6 +172,7 @@ def run(args) -> dict:
     solvers = [s for s in args.solvers.split(",") if s]
     # the first solver that runs drives the probe and the path (a skipped one must not)
     main = next((s for s in solvers if s not in args.skip_solver), solvers[0])
+
     def spec(name):
         """A solver name, with the AMG hierarchy kept across solves if asked."""
         if name == "amg" and args.amg_rebuild_every > 1:
@@ -184,9 +194,7 @@ def run(args) -> dict:
     # reach L1 as `pldem run` would, in half steps: the runner keeps the factor and the
     # load path, whose quadratic extrapolation is the start of the timed step
     path = [t for t in (L1 - STEP, L1 - 0.5 * STEP, L1) if t > 1e-12]
-    runner = LoadHistoryRunner(
-        model, path, equilibrium=eq, fracture=FractureOptions(enabled=False)
-    )
+    runner = LoadHistoryRunner(model, path, equilibrium=eq, fracture=FractureOptions(enabled=False))
     t0 = time.perf_counter()
     runner.run()
     out["path_time"] = time.perf_counter() - t0
@@ -250,22 +258,23 @@ def run(args) -> dict:
         from sksparse import cholmod
 
         t0 = time.perf_counter()
-        fac = cholmod.analyze(A, mode="supernodal", ordering_method="nesdis")
+        factor = cholmod.analyze(A, mode="supernodal", ordering_method="nesdis")
         comp["cholmod_analyze"] = time.perf_counter() - t0
         from pldem.linear_solvers import CholmodSolver, blas_threads
 
         # the thread policy of pldem's own factorisations (one thread for small matrices)
         threads = 1 if A.nnz <= CholmodSolver().threads_above else None
         with blas_threads(threads):
-            comp["cholmod_factor"] = best_of(lambda: fac.cholesky_inplace(A), 3)
-        comp["cholmod_solve"] = best_of(lambda: fac.solve_A(b), 3)
+            comp["cholmod_factor"] = best_of(lambda: factor.cholesky_inplace(A), 3)
+        with blas_threads(1):  # as pldem's solves
+            comp["cholmod_solve"] = best_of(lambda: factor.solve_A(b), 3)
         comp["rss_after_factor_mib"] = rss_mib()
-        L = fac.L()
+        L = factor.L()
         cnt = np.diff(L.indptr).astype(np.float64)
         comp["factor_nnz"] = int(L.nnz)
         comp["factor_flops"] = float(np.sum(cnt * cnt))
         comp["factor_gflops"] = comp["factor_flops"] / comp["cholmod_factor"] / 1e9
-        del L, fac
+        L = factor = None  # free the factor before the next measurements
     except Exception as exc:  # noqa: BLE001
         comp["cholmod_error"] = repr(exc)[:300]
     out["components"] = comp
@@ -309,9 +318,10 @@ def run(args) -> dict:
                 out["peers"]["lammps"][f"{pname}_{style}"] = lammps_case(
                     model, start, lam, ref, scale * rtol, style, args
                 )
+                shown = out["peers"]["lammps"][f"{pname}_{style}"]
+                shown = {k: v for k, v in shown.items() if k != "log"}
                 print(
-                    f"[{built.name}] lammps {pname} {style}: "
-                    f"{ {k: v for k, v in out['peers']['lammps'][f'{pname}_{style}'].items() if k != 'log'} }",
+                    f"[{built.name}] lammps {pname} {style}: {shown}",
                     file=sys.stderr,
                     flush=True,
                 )
@@ -322,7 +332,11 @@ def run(args) -> dict:
                 out["peers"]["dr"][pname] = {"skipped": "est. > 10 min"}
                 continue
             out["peers"]["dr"][pname] = dr_case(model, start, lam, ref, rtol, args.dr_budget)
-            print(f"[{built.name}] dr {pname}: {out['peers']['dr'][pname]}", file=sys.stderr, flush=True)
+            print(
+                f"[{built.name}] dr {pname}: {out['peers']['dr'][pname]}",
+                file=sys.stderr,
+                flush=True,
+            )
     out["rss_peak_mib"] = rss_mib()
     return out
 
@@ -432,7 +446,9 @@ def main(argv=None) -> int:
     )
     p.add_argument("--no-cholmod-components", action="store_true")
     p.add_argument(
-        "--no-sequence", dest="sequence", action="store_false",
+        "--no-sequence",
+        dest="sequence",
+        action="store_false",
         help="skip the mean-time-per-step run (half steps up to L2)",
     )
     p.add_argument("--peers", default="lammps,dr")
@@ -445,7 +461,9 @@ def main(argv=None) -> int:
     p.add_argument("--peer-timeout", type=float, default=900.0)
     p.add_argument("--dr-budget", type=float, default=300.0)
     p.add_argument(
-        "--step", type=float, default=STEP,
+        "--step",
+        type=float,
+        default=STEP,
         help="load-factor increment (finer meshes reach the first break sooner)",
     )
     p.add_argument("--out", required=True)

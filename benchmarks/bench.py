@@ -107,13 +107,17 @@ def peer_times(res: dict) -> dict[str, float]:
         ts = [v.get("loop_time") for k, v in lmp.items() if k.endswith(key) and "loop_time" in v]
         if ts:
             out[f"lammps_{key}"] = sum(ts)
-        if any("time limit" in str(v.get("skipped", "")) for k, v in lmp.items() if k.endswith(key)):
+        if any(
+            "time limit" in str(v.get("skipped", "")) for k, v in lmp.items() if k.endswith(key)
+        ):
             out[f"lammps_{key}"] = float("inf")
     dr = res.get("peers", {}).get("dr", {})
     ts = [v["time"] for v in dr.values() if "time" in v]
     if ts:
         # an unconverged run is only a lower bound: scale the budget it used
-        out["dr"] = sum(ts) * (1.0 if all(v.get("converged") for v in dr.values() if "time" in v) else 3.0)
+        out["dr"] = sum(ts) * (
+            1.0 if all(v.get("converged") for v in dr.values() if "time" in v) else 3.0
+        )
     for name, step in res.get("step", {}).items():
         if "time" in step:
             t = step["time"] + res.get("reeq", {}).get(name, {}).get("time", 0.0)
@@ -139,13 +143,21 @@ def size_table(res: dict, dgemm: float) -> str:
     else:
         note = ""
     if "error" in res and "particles" not in res:
-        return f"### size {res.get('target')}: ERROR\n\n```\n{res.get('trace', res['error'])}\n```\n"
+        return (
+            f"### size {res.get('target')}: ERROR\n\n```\n{res.get('trace', res['error'])}\n```\n"
+        )
     c = res.get("components", {})
     rows = [
         ("model", res.get("name")),
-        ("particles / bonds / pairs", f"{res['particles']:,} / {res['bonds']:,} / {res['pairs']:,}"),
+        (
+            "particles / bonds / pairs",
+            f"{res['particles']:,} / {res['bonds']:,} / {res['pairs']:,}",
+        ),
         ("free DOFs / tangent nnz", f"{res['dofs_free']:,} / {res['tangent_nnz']:,}"),
-        ("build (lattice+pairs+calibration) / pattern build", f"{fmt(res['build_time'])} s / {fmt(res['pattern_time'])} s"),
+        (
+            "build (lattice+pairs+calibration) / pattern build",
+            f"{fmt(res['build_time'])} s / {fmt(res['pattern_time'])} s",
+        ),
         (
             f"assembly: pair_response + tangent values ({c.get('kernels', 'numpy')})",
             f"{fmt(c.get('pair_response'))} + {fmt(c.get('assemble'))}"
@@ -154,7 +166,8 @@ def size_table(res: dict, dgemm: float) -> str:
         ("internal_force", f"{fmt(c.get('internal_force'))} s"),
         (
             "CHOLMOD analyse / factorise / solve",
-            f"{fmt(c.get('cholmod_analyze'))} / {fmt(c.get('cholmod_factor'))} / {fmt(c.get('cholmod_solve'))} s"
+            f"{fmt(c.get('cholmod_analyze'))} / {fmt(c.get('cholmod_factor'))} / "
+            f"{fmt(c.get('cholmod_solve'))} s"
             if "cholmod_factor" in c
             else c.get("cholmod_error", "-"),
         ),
@@ -165,15 +178,29 @@ def size_table(res: dict, dgemm: float) -> str:
             if "factor_nnz" in c
             else "-",
         ),
-        ("load step L1 -> L2 (max stretch q at L2), start", f"{res.get('L1', 0):.3g} -> {res.get('L2', 0):.3g} (q = {fmt(res.get('q_L2'), '.3f')}), {res.get('start', 'consistent predictor')}"),
-        ("peak RSS (whole worker) / after pldem", f"{fmt(res.get('rss_peak_mib'), '.0f')} MiB / {fmt(res.get('rss_pldem_mib'), '.0f')} MiB"),
+        (
+            "load step L1 -> L2 (max stretch q at L2), start",
+            f"{res.get('L1', 0):.3g} -> {res.get('L2', 0):.3g} (q = "
+            f"{fmt(res.get('q_L2'), '.3f')}), {res.get('start', 'consistent predictor')}",
+        ),
+        (
+            "peak RSS (whole worker) / after pldem",
+            f"{fmt(res.get('rss_peak_mib'), '.0f')} MiB / "
+            f"{fmt(res.get('rss_pldem_mib'), '.0f')} MiB",
+        ),
     ]
-    out = [f"### {res['name']} ({res['particles']:,} particles)\n", note, "| quantity | value |", "|---|---|"]
+    out = [
+        f"### {res['name']} ({res['particles']:,} particles)\n",
+        note,
+        "| quantity | value |",
+        "|---|---|",
+    ]
     out += [f"| {a} | {b} |" for a, b in rows]
     out.append("")
     # solver comparison
     out += [
-        "| problem | method | time (s) | iterations | outside linear solver | max rel. diff vs pldem | note |",
+        "| problem | method | time (s) | iterations | outside linear solver | max rel. diff "
+        "vs pldem | note |",
         "|---|---|---|---|---|---|---|",
     ]
     main = next(iter(res.get("step", {})), None)
@@ -181,12 +208,16 @@ def size_table(res: dict, dgemm: float) -> str:
         base = res.get(prob, {}).get(main, {}).get("time")
         for name, r in res.get(prob, {}).items():
             if "time" not in r:
-                out.append(f"| {label} | pldem Newton + {name} | {r.get('skipped', r.get('error', '-'))} | | | | |")
+                out.append(
+                    f"| {label} | pldem Newton + {name} | "
+                    f"{r.get('skipped', r.get('error', '-'))} | | | | |"
+                )
                 continue
             frac = r["outside_time"] / r["linear_time"] if r["linear_time"] > 0 else float("nan")
             note = (
                 f"{r['factorizations']} factorisations, {r['reused']} reused-factor PCG solves "
-                f"({r['linear_iterations']} CG its), {r.get('modifications', 0)} factor up/downdates"
+                f"({r['linear_iterations']} CG its), {r.get('modifications', 0)} factor "
+                "up/downdates"
                 if name == "cholmod"
                 else f"{r['factorizations']} setups, {r['linear_iterations']} CG its"
                 if name == "amg"
@@ -204,31 +235,46 @@ def size_table(res: dict, dgemm: float) -> str:
             if r is None:
                 continue
             if "loop_time" not in r:
-                out.append(f"| {label} | LAMMPS minimize {style} | {r.get('skipped', r.get('error', '-'))} | | | | |")
+                out.append(
+                    f"| {label} | LAMMPS minimize {style} | "
+                    f"{r.get('skipped', r.get('error', '-'))} | | | | |"
+                )
                 continue
             ratio = r["loop_time"] / base if base else float("nan")
             out.append(
                 f"| {label} | LAMMPS minimize {style} ({r['nprocs']} proc) | {r['loop_time']:.3g} "
-                f"(**{ratio:.1f}x** pldem) | {r['iterations']} ({r['force_evaluations']} force evals) | | "
+                f"(**{ratio:.1f}x** pldem) | {r['iterations']} ({r['force_evaluations']} "
+                "force evals) | | "
                 f"{r['max_rel_displacement_diff']:.1e} | line search {r.get('line_search', '-')}"
                 + (
-                    f" (after {len(r['attempts']) - 1} failed: {r['loop_time_all_attempts']:.3g} s in all)"
+                    f" (after {len(r['attempts']) - 1} failed: "
+                    f"{r['loop_time_all_attempts']:.3g} s in all)"
                     if len(r.get("attempts", [])) > 1
                     else ""
                 )
                 + f"; stop: {r['stop']}; |f| {r['fnorm_final']:.2e} <= ftol "
-                f"{r['ftol']:.2e}: {r['converged']}; pldem residual at LAMMPS x {r['pldem_residual_at_lammps_x']:.1e} |"
+                f"{r['ftol']:.2e}: {r['converged']}; pldem residual at LAMMPS x "
+                f"{r['pldem_residual_at_lammps_x']:.1e} |"
             )
         dr = res.get("peers", {}).get("dr", {}).get(prob)
         if dr is not None:
             if "time" not in dr:
-                out.append(f"| {label} | pldem dynamic relaxation | {dr.get('skipped', dr.get('error', '-'))} | | | | |")
+                out.append(
+                    f"| {label} | pldem dynamic relaxation | "
+                    f"{dr.get('skipped', dr.get('error', '-'))} | | | | |"
+                )
             else:
                 ratio = dr["time"] / base if base else float("nan")
-                conv = "converged" if dr["converged"] else f"NOT converged (residual {dr['residual']:.1e}): lower bound"
+                conv = (
+                    "converged"
+                    if dr["converged"]
+                    else f"NOT converged (residual {dr['residual']:.1e}): lower bound"
+                )
                 out.append(
-                    f"| {label} | pldem dynamic relaxation | {dr['time']:.3g} (**{ratio:.0f}x** pldem) | "
-                    f"{dr['steps']} steps | | {fmt(dr.get('max_rel_displacement_diff'), '.1e')} | {conv}, "
+                    f"| {label} | pldem dynamic relaxation | {dr['time']:.3g} "
+                    f"(**{ratio:.0f}x** pldem) | "
+                    f"{dr['steps']} steps | | "
+                    f"{fmt(dr.get('max_rel_displacement_diff'), '.1e')} | {conv}, "
                     f"{dr['peaks']} KE peaks |"
                 )
     out.append("")
@@ -241,7 +287,8 @@ def summary(results: list[dict], dgemm: float) -> str:
         "## Summary\n",
         "| size | pldem step (cholmod) | 1 factorisation | step / factorisation "
         "| mean step of a run / factorisation | outside solver / solver "
-        "| factor GFLOP/s (dgemm) | LAMMPS CG / pldem (step, re-eq) | DR / pldem (step, re-eq) | peak RSS |",
+        "| factor GFLOP/s (dgemm) | LAMMPS CG / pldem (step, re-eq) | DR / pldem (step, "
+        "re-eq) | peak RSS |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for res in results:
@@ -269,12 +316,14 @@ def summary(results: list[dict], dgemm: float) -> str:
             ratio(lmp.get(f"{p}_cg"), b.get("time", float("nan")), "loop_time")
             for p, b in (("step", st), ("reeq", rq))
         )
-        dr_r = ", ".join(ratio(dr.get(p), b.get("time", float("nan")), "time") for p, b in (("step", st), ("reeq", rq)))
-        outside = (
-            f"{100 * (st['outside_time'] + rq.get('outside_time', 0)) / (st['linear_time'] + rq.get('linear_time', 0)):.0f}%"
-            if "outside_time" in st
-            else "-"
+        dr_r = ", ".join(
+            ratio(dr.get(p), b.get("time", float("nan")), "time")
+            for p, b in (("step", st), ("reeq", rq))
         )
+        outside = "-"
+        if "outside_time" in st:
+            spent = st["outside_time"] + rq.get("outside_time", 0)
+            outside = f"{100 * spent / (st['linear_time'] + rq.get('linear_time', 0)):.0f}%"
         seq = res.get("sequence", {})
         mean = seq.get("mean_time_after_first")
         seq_txt = (
@@ -283,10 +332,22 @@ def summary(results: list[dict], dgemm: float) -> str:
             if mean is not None and fac
             else "-"
         )
+        later = seq.get("steps", 0) - 1
+        solve = c.get("cholmod_solve")
+        if "cg_iterations_after_first" in seq and later > 0 and solve and fac:
+            # the floor of a step that never refactorises: its preconditioner applications
+            per_step = seq["cg_iterations_after_first"] / later
+            seq_txt += (
+                f"; {per_step:.0f} CG its/step, their solves alone {per_step * solve / fac:.2f}x"
+            )
         out.append(
-            f"| {res['particles']:,} ({main}) | {fmt(st.get('time'))} s, {st.get('iterations', '-')} its | "
-            f"{fmt(fac)} s | {fmt(st.get('time', float('nan')) / fac if fac else None, '.2f')}x | {seq_txt} | {outside} | "
-            f"{fmt(c.get('factor_gflops'))} ({dgemm:.0f}) | {lr} | {dr_r} | {fmt(res.get('rss_peak_mib'), '.0f')} MiB |"
+            f"| {res['particles']:,} ({main}) | {fmt(st.get('time'))} s, "
+            f"{st.get('iterations', '-')} its | "
+            f"{fmt(fac)} s | "
+            f"{fmt(st.get('time', float('nan')) / fac if fac else None, '.2f')}x | "
+            f"{seq_txt} | {outside} | "
+            f"{fmt(c.get('factor_gflops'))} ({dgemm:.0f}) | {lr} | {dr_r} | "
+            f"{fmt(res.get('rss_peak_mib'), '.0f')} MiB |"
         )
     out.append("")
     return "\n".join(out)
@@ -301,16 +362,24 @@ def write_markdown(path, results, dgemm, header):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--sizes", default="2.5e3,4e4,1.6e5,1e6", help="plate sizes (particles), comma separated")
-    p.add_argument("--box3d", default="2.7e4", help="3D simple-cubic box sizes (particles); '' for none")
+    p = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    p.add_argument(
+        "--sizes", default="2.5e3,4e4,1.6e5,1e6", help="plate sizes (particles), comma separated"
+    )
+    p.add_argument(
+        "--box3d", default="2.7e4", help="3D simple-cubic box sizes (particles); '' for none"
+    )
     p.add_argument("--peers", default="lammps,dr")
     p.add_argument("--solvers", default="cholmod,amg,splu")
     p.add_argument("--solvers-mid", default="cholmod", help="linear solvers above --mid-above")
     p.add_argument("--mid-above", type=float, default=1e5)
     p.add_argument("--solvers-big", default="amg", help="linear solvers above --amg-only-above")
     p.add_argument("--amg-only-above", type=float, default=5e5)
-    p.add_argument("--peer-limit", type=float, default=600.0, help="skip a peer estimated above this (s)")
+    p.add_argument(
+        "--peer-limit", type=float, default=600.0, help="skip a peer estimated above this (s)"
+    )
     p.add_argument(
         "--fire-max", type=float, default=1e4, help="run LAMMPS FIRE only up to this many particles"
     )
@@ -319,7 +388,9 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=os.path.join(HERE, "results.md"))
     p.add_argument("--json", default=None, help="also write the raw results here")
     p.add_argument("--verbose", action="store_true", help="show the workers' progress on stderr")
-    p.add_argument("--from-json", default=None, help="only re-render --out from a saved --json file")
+    p.add_argument(
+        "--from-json", default=None, help="only re-render --out from a saved --json file"
+    )
     args = p.parse_args(argv)
     if args.from_json:
         with open(args.from_json) as fh:
@@ -350,7 +421,10 @@ def main(argv=None) -> int:
         if size > args.fire_max and "lammps_fire" not in skip_peers:
             skip_peers.append("lammps_fire")
         if skip_peers or skip_solvers:
-            print(f"  skipping (est. > {args.peer_limit:.0f} s): {skip_peers + skip_solvers}", flush=True)
+            print(
+                f"  skipping (est. > {args.peer_limit:.0f} s): {skip_peers + skip_solvers}",
+                flush=True,
+            )
         print(f"running {kind} {size:g} ...", flush=True)
         res = run_size(kind, size, args, skip_peers, skip_solvers)
         results.append(res)
@@ -362,19 +436,26 @@ def main(argv=None) -> int:
             print(f"(could not render size {size:g}: {exc!r})", flush=True)
     total = time.perf_counter() - t_start
     header = (
-        f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers {args.peers}`"
+        f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers "
+        f"{args.peers}`"
         f" on {platform.node()} ({os.cpu_count()} cores, Python {platform.python_version()}), "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, total {total:.0f} s. "
         f"Load average at the end: {os.getloadavg()[0]:.2f}.\n\n"
         f"Dense dgemm (numpy 4000x4000): **{dgemm:.1f} GFLOP/s**. Residual tolerance everywhere: "
         "|r_free| <= 1e-8 max(|reactions|, F_ref) (LAMMPS: ftol = that number, 2-norm of the "
-        "global force vector). Times are wall-clock seconds; LAMMPS's is its own minimisation loop time."
+        "global force vector). Times are wall-clock seconds; LAMMPS's is its own "
+        "minimisation loop time."
     )
     write_markdown(args.out, results, dgemm, header)
     print(summary(results, dgemm))
     if args.json:
         with open(args.json, "w") as fh:
-            json.dump({"dgemm_gflops": dgemm, "header": header, "results": results}, fh, indent=1, default=float)
+            json.dump(
+                {"dgemm_gflops": dgemm, "header": header, "results": results},
+                fh,
+                indent=1,
+                default=float,
+            )
     print(f"wrote {args.out} (total {total:.0f} s)")
     return 0
 
