@@ -431,8 +431,10 @@ def dr_case(model, start, lam, ref, rtol, budget) -> dict:
         out["max_rel_displacement_diff"] = displacement_difference(
             model, model.particles.positions + st.u, ref
         )
-    else:
+    elif info.steps >= cap:
         out["note"] = f"stopped at the {budget:.0f} s budget; time to tolerance not reached"
+    else:
+        out["note"] = f"failed after {info.steps} steps: {info.reason}"
     return out
 
 

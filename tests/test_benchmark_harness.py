@@ -21,6 +21,7 @@ def test_worker_measures_a_small_plate_and_bench_renders_it(tmp_path):
             assert r["converged"], (problem, name, r)
     assert res["start"] in ("extrapolated", "consistent predictor")
     assert res["sequence"]["steps"] >= 2 and not res["sequence"]["stopped"]
+    assert res["sequence"]["cg_iterations_after_first"] >= 0
     assert res["components"]["factor_gflops"] > 0
     saved = tmp_path / "saved.json"
     saved.write_text(json.dumps({"results": [res], "dgemm_gflops": 100.0, "header": "test"}))
@@ -29,3 +30,4 @@ def test_worker_measures_a_small_plate_and_bench_renders_it(tmp_path):
     subprocess.run(render, check=True, capture_output=True, text=True, timeout=120)
     text = md.read_text()
     assert "mean step of a run" in text and "pldem Newton + cholmod" in text
+    assert "CG its/step, their solves alone" in text
