@@ -309,7 +309,7 @@ def summary(results: list[dict], dgemm: float) -> str:
             conv = peer.get("converged", True)
             reason = str(peer.get("reason", ""))
             if not conv and reason and not reason.startswith("no convergence"):
-                return f"failed after {peer[key]:.0f} s ({reason[:45]})"
+                return f"failed after {peer[key]:.0f} s: {reason[:60]}"
             return f"{peer[key] / base:.1f}x" + ("" if conv else " (not conv., lower bound)")
 
         lr = ", ".join(
@@ -328,7 +328,8 @@ def summary(results: list[dict], dgemm: float) -> str:
         mean = seq.get("mean_time_after_first")
         seq_txt = (
             f"{fmt(mean)} s / {fmt(fac)} s = {fmt(mean / fac, '.2f')}x "
-            f"({seq.get('steps', 0) - 1} steps, {seq.get('factorizations_after_first', '-')} fact.)"
+            f"({seq.get('steps', 0) - 1} step{'' if seq.get('steps', 0) == 2 else 's'}, "
+            f"{seq.get('factorizations_after_first', '-')} fact.)"
             if mean is not None and fac
             else "-"
         )
