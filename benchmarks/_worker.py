@@ -110,6 +110,7 @@ def load_sequence(model, solver_spec, L2: float) -> dict:
     st = eq.linear_solver.stats
     f0 = st.get("factorizations", 0)
     cg0 = st.get("iterations", 0)
+    ft0 = st.get("factor_time", 0.0)
     t0 = time.perf_counter()
     for rec, _ in runner.steps():
         t1 = time.perf_counter()
@@ -118,6 +119,7 @@ def load_sequence(model, solver_spec, L2: float) -> dict:
         if len(times) == 1:
             f0 = st.get("factorizations", 0)
             cg0 = st.get("iterations", 0)
+            ft0 = st.get("factor_time", 0.0)
         t0 = t1
     later = times[1:]
     return {
@@ -130,6 +132,9 @@ def load_sequence(model, solver_spec, L2: float) -> dict:
         # preconditioner applications (triangular solve pairs) of the reused-factor CG,
         # plus one solve per factorisation: the floor of a step that never refactorises
         "cg_iterations_after_first": int(st.get("iterations", 0) - cg0),
+        # the factorisations as they run inside the steps (the components' figure is the
+        # best of three back to back)
+        "factor_time_after_first": float(st.get("factor_time", 0.0) - ft0),
         "stopped": runner.stopped_reason,
     }
 

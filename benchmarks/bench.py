@@ -341,6 +341,10 @@ def summary(results: list[dict], dgemm: float) -> str:
             seq_txt += (
                 f"; {per_step:.0f} CG its/step, their solves alone {per_step * solve / fac:.2f}x"
             )
+        nfac = seq.get("factorizations_after_first", 0)
+        if mean is not None and nfac and seq.get("factor_time_after_first"):
+            in_run = seq["factor_time_after_first"] / nfac
+            seq_txt += f"; factorisations in the run {fmt(in_run)} s: {mean / in_run:.2f}x"
         out.append(
             f"| {res['particles']:,} ({main}) | {fmt(st.get('time'))} s, "
             f"{st.get('iterations', '-')} its | "

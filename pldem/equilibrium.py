@@ -125,6 +125,12 @@ FORCING_MAX because the start (extrapolated or predicted) is already close;
 1e-3 and 1e-4 cost more CG iterations than they save on the 4e4-particle plate."""
 FORCING_GAMMA = 0.9
 """Eisenstat-Walker choice 2 factor."""
+FORCING_FLOOR = 0.5
+"""A linear solve is never asked for a residual below this fraction of the
+Newton tolerance: asking for less is over-solving.  With 0.1 the last solve of
+an increment left a residual 14x under the tolerance; 0.5 saves 4 of 71 CG
+iterations over six steps of the 4e4-particle plate, with the same Newton
+iterations (1180 against 1182 for the paper's plate to failure)."""
 GUESS_MAX_ITERATIONS = 20
 """Newton iterations allowed from an extrapolated guess before the caller falls back."""
 
@@ -159,7 +165,7 @@ def forcing_term(
             eta = max(eta, floor)
         eta = min(eta, FORCING_MAX)
     if rhs_norm > 0.0:
-        eta = max(eta, 0.1 * tol_abs / rhs_norm)
+        eta = max(eta, FORCING_FLOOR * tol_abs / rhs_norm)
     return float(min(eta, FORCING_MAX))
 
 

@@ -9,7 +9,7 @@ import pytest
 from _builders import tension_plate
 
 from pldem import EquilibriumSolver, LoadHistoryRunner, NewtonOptions, initial_state
-from pldem.equilibrium import FORCING_FIRST, FORCING_MAX, forcing_term
+from pldem.equilibrium import FORCING_FIRST, FORCING_FLOOR, FORCING_MAX, forcing_term
 from pldem.fracture import find_fragments
 from pldem.linear_solvers import CholmodSolver
 from pldem.loading import FractureOptions
@@ -33,7 +33,8 @@ def test_forcing_term_is_bounded_and_does_not_oversolve():
     assert forcing_term(1.0, 1.1, 0.1, 1.0, 1e-8) == FORCING_MAX
     # fast convergence: (r/r_prev)^2 is tiny, but never tighter than the tolerance needs
     eta = forcing_term(1e-6, 1e-3, 1e-3, 1e-6, 1e-8)
-    assert eta == pytest.approx(0.1 * 1e-8 / 1e-6)
+    assert eta == pytest.approx(FORCING_FLOOR * 1e-8 / 1e-6)
+    assert FORCING_FLOOR < 1.0  # the last solve must leave less than the tolerance
     assert forcing_term(1e-3, 1e-1, 1e-2, 1e-3, 1e-12) == pytest.approx(0.9e-4)
 
 
