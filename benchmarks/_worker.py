@@ -95,14 +95,14 @@ def timed_solve(eq: EquilibriumSolver, state, lam: float, guess=None) -> dict:
     }
 
 
-def load_sequence(model, solver_spec, L2: float) -> dict:
+def load_sequence(model, solver_spec, L2: float, pattern: TangentPattern) -> dict:
     """Mean time per load step of a fresh run in half steps up to ``L2`` (fracture off).
 
     The first step carries the symbolic analysis and first factorisation, so the
     mean is over the later ones: what a step costs once the run is going.
     """
     targets = np.arange(1, int(round(2 * L2 / STEP)) + 1) * (0.5 * STEP)
-    eq = EquilibriumSolver(model, solver_spec)
+    eq = EquilibriumSolver(model, solver_spec, pattern=pattern)  # the model's, not the run's
     runner = LoadHistoryRunner(
         model, targets, equilibrium=eq, fracture=FractureOptions(enabled=False)
     )
@@ -184,8 +184,7 @@ def run(args) -> dict:
             return ("amg", {"rebuild_every": args.amg_rebuild_every})
         return name
 
-    eq = EquilibriumSolver(model, spec(main))
-    eq.pattern = pattern
+    eq = EquilibriumSolver(model, spec(main), pattern=pattern)
     state = initial_state(model)
     probe = 0.25 * STEP
     t0 = time.perf_counter()
@@ -219,8 +218,7 @@ def run(args) -> dict:
                 results[name] = {"skipped": "est. > 10 min"}
                 continue
             try:
-                e = eq if name == main else EquilibriumSolver(model, spec(name))
-                e.pattern = pattern
+                e = eq if name == main else EquilibriumSolver(model, spec(name), pattern=pattern)
                 res = timed_solve(e, start, L2, guess)
                 st = res.pop("_state")
                 if name == main:
@@ -240,7 +238,7 @@ def run(args) -> dict:
     rn, scale2 = residual_scale(model, state2)
     out["residual_L2"] = rn / scale2
     if args.sequence:
-        out["sequence"] = load_sequence(model, spec(main), L2)
+        out["sequence"] = load_sequence(model, spec(main), L2, pattern)
         print(f"[{built.name}] sequence: {out['sequence']}", file=sys.stderr, flush=True)
 
     # -- components at the converged L2 state ------------------------------------------------

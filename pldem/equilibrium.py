@@ -218,6 +218,9 @@ class EquilibriumSolver:
     linear_solver : str, (str, dict) or LinearSolver
         See :func:`pldem.linear_solvers.make_linear_solver`.
     options : NewtonOptions, optional
+    pattern : TangentPattern, optional
+        The model's cached sparsity pattern, when the caller has built it
+        already (it is the costliest part of the set-up at 1e6 particles).
     """
 
     def __init__(
@@ -225,9 +228,10 @@ class EquilibriumSolver:
         model: Model,
         linear_solver: str | tuple | LinearSolver = "auto",
         options: NewtonOptions | None = None,
+        pattern: TangentPattern | None = None,
     ) -> None:
         self.model = model
-        self.pattern = TangentPattern(model)
+        self.pattern = TangentPattern(model) if pattern is None else pattern
         self.linear_solver = make_linear_solver(linear_solver)
         self.options = options or NewtonOptions()
         self._near_nullspace: Array | None = None
@@ -291,7 +295,7 @@ class EquilibriumSolver:
         before = self.linear_solver.stats.get("factorizations", 0)
         # one buffer for every tangent: a matrix lives for this call only (the linear
         # solvers copy what they keep), and a fresh 1e7-entry array costs page faults
-        if self._tangent_values is None:
+        if self._tangent_values is None or self._tangent_values.size != self.pattern.nnz:
             self._tangent_values = np.empty(self.pattern.nnz)
         A = self.pattern.assemble_response(resp, active, self._tangent_values)
         try:

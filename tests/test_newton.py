@@ -89,3 +89,16 @@ def test_predictor_that_closes_a_contact_is_cut_with_its_load():
     # B in equilibrium: the compressed bond pushes exactly as hard as the contact resists
     assert resp.F[0] < 0 and resp.F[0] == pytest.approx(resp.F[1], rel=1e-8)
     assert rep.state.u[0, 0] == push
+
+
+def test_a_given_pattern_is_used_not_rebuilt():
+    from pldem.assembly import TangentPattern
+
+    model, _, _ = tension_plate(strain=1e-4)
+    pattern = TangentPattern(model)
+    shared = EquilibriumSolver(model, "splu", pattern=pattern)
+    assert shared.pattern is pattern
+    own = EquilibriumSolver(model, "splu")
+    u_shared = shared.solve(initial_state(model), 1.0).state.u
+    u_own = own.solve(initial_state(model), 1.0).state.u
+    assert np.array_equal(u_shared, u_own)
