@@ -366,15 +366,32 @@ def write_markdown(path, results, dgemm, header):
             fh.write(size_table(res, dgemm) + "\n")
 
 
+def size_list(text: str) -> list[float]:
+    """Comma-separated particle counts (``"2.5e3,4e4"``); argparse turns errors into one line."""
+    try:
+        sizes = [float(s) for s in text.split(",") if s.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a list of numbers: {text!r}") from None
+    if any(not (s >= 8) for s in sizes):
+        raise argparse.ArgumentTypeError(f"sizes must be at least 8 particles: {text!r}")
+    return sizes
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     p.add_argument(
-        "--sizes", default="2.5e3,4e4,1.6e5,1e6", help="plate sizes (particles), comma separated"
+        "--sizes",
+        default="2.5e3,4e4,1.6e5,1e6",
+        type=size_list,
+        help="plate sizes (particles), comma separated",
     )
     p.add_argument(
-        "--box3d", default="2.7e4", help="3D simple-cubic box sizes (particles); '' for none"
+        "--box3d",
+        default="2.7e4",
+        type=size_list,
+        help="3D simple-cubic box sizes (particles); '' for none",
     )
     p.add_argument("--peers", default="lammps,dr")
     p.add_argument("--solvers", default="cholmod,amg,splu")
@@ -407,8 +424,7 @@ def main(argv=None) -> int:
     t_start = time.perf_counter()
     dgemm = dgemm_gflops()
     print(f"dense dgemm (numpy matmul 4000x4000): {dgemm:.1f} GFLOP/s", flush=True)
-    jobs = [("plate", float(s)) for s in args.sizes.split(",") if s]
-    jobs += [("box3d", float(s)) for s in args.box3d.split(",") if s]
+    jobs = [("plate", s) for s in args.sizes] + [("box3d", s) for s in args.box3d]
     results, last = [], {}
     for kind, size in jobs:
         skip_peers, skip_solvers = [], []
@@ -440,8 +456,9 @@ def main(argv=None) -> int:
         except Exception as exc:  # noqa: BLE001  (never lose the other sizes to a table bug)
             print(f"(could not render size {size:g}: {exc!r})", flush=True)
     total = time.perf_counter() - t_start
+    sizes, boxes = (",".join(f"{x:g}" for x in v) for v in (args.sizes, args.box3d))
     header = (
-        f"`python benchmarks/bench.py --sizes {args.sizes} --box3d '{args.box3d}' --peers "
+        f"`python benchmarks/bench.py --sizes {sizes} --box3d '{boxes}' --peers "
         f"{args.peers}`"
         f" on {platform.node()} ({os.cpu_count()} cores, Python {platform.python_version()}), "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}, total {total:.0f} s. "

@@ -31,3 +31,11 @@ def test_worker_measures_a_small_plate_and_bench_renders_it(tmp_path):
     text = md.read_text()
     assert "mean step of a run" in text and "pldem Newton + cholmod" in text
     assert "CG its/step, their solves alone" in text
+
+
+def test_bench_rejects_bad_sizes_with_exit_status_2():
+    bad = [sys.executable, str(BENCH / "bench.py"), "--sizes", "4e4,abc"]
+    res = subprocess.run(bad, capture_output=True, text=True, timeout=120)
+    assert res.returncode == 2
+    assert "--sizes: not a list of numbers: '4e4,abc'" in res.stderr
+    assert "Traceback" not in res.stderr
