@@ -313,6 +313,10 @@ class Calibration:
     volumetric_modulus : float
         ``kappa`` (MPa) of the many-body term of Eq. 8 that sets Poisson's
         ratio (0: pairs alone, the lattice's own ratio).
+    reference_weight : float
+        The term's bulk ``W_ref`` (mm^2) for an irregular set: the mean ``W_i``
+        of the homogenisation samples; 0 for a lattice (the body's largest
+        ``W_i``, :func:`pldem.many_body.build_volumetric`).
     method : str
         ``"lattice sums"``, or ``"homogenisation"`` for irregular sets
         (:mod:`pldem.homogenisation`: constants measured on periodic samples).
@@ -342,6 +346,7 @@ class Calibration:
     softening: str = "none"
     tail: float = 0.0
     volumetric_modulus: float = 0.0
+    reference_weight: float = 0.0
     method: str = "lattice sums"
     disorder: float = 0.0
     samples: int = 0
@@ -539,19 +544,11 @@ def calibrate(
     )
     unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
     kappa = 0.0
-    if plane not in ("stress", "strain"):
-        raise ValueError(f"plane {plane!r} unknown; choose stress or strain")
-    if poisson_ratio is not None:
-        dim = offsets.shape[1]
-        lo, hi = POISSON_RANGE
-        if not (np.isfinite(poisson_ratio) and lo <= poisson_ratio <= hi):
-            raise ValueError(f"poisson {poisson_ratio!r} must lie in {lo:g}..{hi:g}")
-        if plane == "strain" and dim == 2:
-            youngs_modulus = youngs_modulus / (1.0 - poisson_ratio**2)
-            poisson_ratio = poisson_ratio / (1.0 - poisson_ratio)
-        K0, kappa = _many_body_fit(youngs_modulus, poisson_ratio, unit, dim)
-    elif plane != "stress":
-        raise ValueError("plane strain needs a poisson_ratio (the many-body term)")
+    dim = offsets.shape[1]
+    fit_modulus, fit_ratio = in_plane_target(youngs_modulus, poisson_ratio, plane, dim)
+    if fit_ratio is not None:
+        youngs_modulus = fit_modulus
+        K0, kappa = _many_body_fit(fit_modulus, fit_ratio, unit, dim)
     ratio = uniaxial_strength_ratio(offsets, volume, n, axis, kappa / K0)
     ec = tensile_strength / (K0 * ratio)
     check_peak_strain(ec, tensile_strength, youngs_modulus, n)
@@ -570,6 +567,30 @@ def calibrate(
 
 POISSON_RANGE = (0.0, 0.45)
 """Poisson ratios the many-body term is calibrated for (uniaxial stress, 2D and 3D)."""
+
+
+def in_plane_target(
+    youngs_modulus: float, poisson_ratio: float | None, plane: str, dim: int
+) -> tuple[float, float | None]:
+    """The ``(E, nu)`` a model of dimension ``dim`` is fitted to for a material and ``plane``.
+
+    Checks ``poisson_ratio`` against :data:`POISSON_RANGE` (None: the
+    arrangement's own ratio, plane stress only).  A 2D model of a slice of a
+    long body (``plane = "strain"``) is fitted to ``E / (1 - nu^2)`` and
+    ``nu / (1 - nu)``; plane stress and 3D keep ``(E, nu)``.
+    """
+    if plane not in ("stress", "strain"):
+        raise ValueError(f"plane {plane!r} unknown; choose stress or strain")
+    if poisson_ratio is None:
+        if plane != "stress":
+            raise ValueError("plane strain needs a poisson_ratio (the many-body term)")
+        return youngs_modulus, None
+    lo, hi = POISSON_RANGE
+    if not (np.isfinite(poisson_ratio) and lo <= poisson_ratio <= hi):
+        raise ValueError(f"poisson {poisson_ratio!r} must lie in {lo:g}..{hi:g}")
+    if plane == "strain" and dim == 2:
+        return youngs_modulus / (1.0 - poisson_ratio**2), poisson_ratio / (1.0 - poisson_ratio)
+    return youngs_modulus, poisson_ratio
 
 
 def with_volumetric(C: Array, kappa: float) -> Array:

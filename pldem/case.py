@@ -1141,8 +1141,9 @@ def _build_setup(case: Case) -> Setup:
         if ps.irregular:
             assert mat.tensile_strength is not None  # the schema refuses fracture_energy
             cal = calibrate_irregular(
-                mat.E, mat.tensile_strength, *lattice, ps.disorder, particles.dim
-            )
+                mat.E, mat.tensile_strength, *lattice, ps.disorder, particles.dim,
+                poisson_ratio=mat.poisson if pot.many_body else None, plane=mat.plane,
+            )  # fmt: skip
         elif mat.fracture_energy is not None and mat.tensile_strength is not None:
             cal = calibrate_softening(
                 mat.E, mat.tensile_strength, mat.fracture_energy, *lattice, pot.softening
@@ -1189,6 +1190,7 @@ def _build_setup(case: Case) -> Setup:
         constraints,
         pot.contact,
         cal.volumetric_modulus,
+        cal.reference_weight or None,
     )
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)

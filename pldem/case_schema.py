@@ -508,14 +508,6 @@ def _many_body_rule(raw: dict, out: dict, key: str) -> None:
         raise CaseError(
             "must lie in 0..0.45 with potential.many_body", "material.poisson", material["poisson"]
         )
-    arrangement = str(raw.get("particles", {}).get("arrangement", ""))
-    if arrangement.startswith("perturbed_") or arrangement == "poisson_disc":
-        raise CaseError(
-            "the many-body term is calibrated by lattice sums of a regular lattice (not yet "
-            "on irregular sets)",
-            "particles.arrangement",
-            arrangement,
-        )
     if "fracture_energy" in material:
         raise CaseError(
             "the many-body term is calibrated for brittle bonds from tensile_strength alone "

@@ -34,6 +34,7 @@ particle sets"):
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -47,12 +48,16 @@ from .calibration import (
     MIN_CRITICAL_STRAIN,
     SCALE_RANGE,
     Calibration,
+    ElasticConstants,
     bond_break_energy,
     check_peak_strain,
     elastic_constants,
+    in_plane_target,
     peak_calibration,
 )
-from .pair_laws import lj_force, lj_stiffness, peak_ratio
+from .linear_solvers import cholmod_available
+from .many_body import VolumetricTerm, build_volumetric, volumetric_modulus, volumetric_response
+from .pair_laws import lj_force, lj_stiffness, lj_stiffness_derivative, peak_ratio
 from .particles import (
     MAX_DISORDER,
     POISSON_MIN_DISTANCE,
@@ -221,17 +226,90 @@ def _kinematics(sample: Sample) -> tuple[sp.csr_matrix, Array]:
     return G, A
 
 
-def elastic_response(sample: Sample, K0: float = 1.0) -> Array:
+def sample_term(sample: Sample, modulus: float, reference_weight: float) -> VolumetricTerm | None:
+    """The many-body term of Eq. 8 on ``sample`` (None for ``modulus = 0``).
+
+    As :func:`pldem.many_body.build_volumetric` builds it on a body: every
+    sample bond is a bond, volumes are the box volume over the count (the
+    volumes of an irregular body), ``reference_weight`` (mm^2) the bulk ``W_ref``.
+    """
+    if modulus == 0.0:
+        return None
+    n = sample.positions.shape[0]
+    volumes = np.full(n, sample.volume / n)
+    bonded = np.ones(sample.i.size, dtype=bool)
+    return build_volumetric(
+        volumes, sample.i, sample.j, sample.length, bonded, modulus, reference_weight
+    )
+
+
+def mean_weight(sample: Sample) -> float:
+    """Mean over the particles of ``W_i = sum L_b^2`` over their bonds (mm^2)."""
+    return float(2.0 * np.sum(sample.length**2) / sample.positions.shape[0])
+
+
+def _star(sample: Sample, weight: Array) -> sp.csr_matrix:
+    """``P [n, m]``: ``P_ib = weight_b`` for the two ends ``i`` of bond ``b`` (``dS/d delta``)."""
+    n, m = sample.positions.shape[0], sample.i.size
+    rows = np.concatenate([sample.i, sample.j])
+    cols = np.tile(np.arange(m), 2)
+    return sp.csr_matrix((np.tile(weight, 2), (rows, cols)), shape=(n, m))
+
+
+def _energy_hessian(
+    X: sp.spmatrix | Array, Y: sp.spmatrix | Array, K: Array, star: sp.csr_matrix | None,
+    stiffness: Array | None,
+) -> sp.spmatrix | Array:  # fmt: skip
+    """``X^T (diag(K) + P^T diag(stiffness) P) Y`` for bond-elongation maps ``X, Y`` [m, .].
+
+    The second derivative of pairs plus many-body term in elongations (``P``:
+    :func:`_star`); without the term (``star`` None) the pair part alone.
+    """
+    out = X.T @ (sp.diags(K) @ Y)
+    if star is not None and stiffness is not None:
+        PX, PY = star @ X, star @ Y
+        out = out + PX.T @ (sp.diags(stiffness) @ PY)
+    return out
+
+
+def _symmetric_solver(H: sp.spmatrix | Array) -> Callable[[Array], Array]:
+    """``b -> H^-1 b`` for a symmetric sparse ``H`` (b [k] or [k, c]).
+
+    CHOLMOD where it imports and ``H`` is positive definite, else SuperLU: the
+    many-body term's Hessian couples neighbours of neighbours (3x the entries
+    of the pairs'), where SuperLU's unsymmetric factor took 5x longer.
+    """
+    H = sp.csc_matrix(H)
+    if cholmod_available():
+        from sksparse.cholmod import CholmodNotPositiveDefiniteError, cholesky
+
+        try:
+            factor = cholesky(H)
+            return lambda b: np.asarray(factor(b))
+        except CholmodNotPositiveDefiniteError:
+            pass
+    return splu(H).solve
+
+
+def elastic_response(sample: Sample, K0: float = 1.0, term: VolumetricTerm | None = None) -> Array:
     """Effective Voigt matrix ``C [nv, nv]`` (MPa) of the sample with bond stiffness ``K0`` (N/mm).
 
-    The fluctuation that minimises the bond energy is solved for every unit
-    strain component (shear as engineering strain).
+    The fluctuation that minimises the energy of the bonds (and of the
+    many-body ``term``, linearised: ``S_i = sum L_b delta_b``) is solved for
+    every unit strain component (shear as engineering strain).
     """
     G, A = _kinematics(sample)
-    H = (G.T @ G).tocsc()
-    W = splu(H).solve(-(G.T @ A))
+    if term is None:
+        H = (G.T @ G).tocsc()
+        W = splu(H).solve(-(G.T @ A))
+        D = G @ W + A
+        return K0 * (D.T @ D) / sample.volume
+    K = np.full(sample.i.size, float(K0))
+    star = _star(sample, sample.length)
+    H = _energy_hessian(G, G, K, star, term.stiffness)
+    W = _symmetric_solver(H)(-np.asarray(_energy_hessian(G, A, K, star, term.stiffness)))
     D = G @ W + A
-    return K0 * (D.T @ D) / sample.volume
+    return np.asarray(_energy_hessian(D, D, K, star, term.stiffness)) / sample.volume
 
 
 def linear_bond_strains(sample: Sample, axis: int = 0) -> Array:
@@ -249,14 +327,16 @@ def linear_bond_strains(sample: Sample, axis: int = 0) -> Array:
 
 
 def uniaxial_strength(
-    sample: Sample, K0: float, critical_strain: float, n: float = 2.0, axis: int = 0
-) -> float:
+    sample: Sample, K0: float, critical_strain: float, n: float = 2.0, axis: int = 0,
+    term: VolumetricTerm | None = None,
+) -> float:  # fmt: skip
     """Axial stress (MPa) of uniaxial stress along ``axis`` when 1 % of the bonds reach ``s_d``.
 
     Newton on the periodic fluctuation and the free macroscopic strains (their
-    stresses zero) with the pair law of Eq. 11, ``R = L ec / (s_d/R - 1)``; the
-    axial strain is found by root finding on the :data:`STRENGTH_QUANTILE` of
-    the bond strains.
+    stresses zero) with the pair law of Eq. 11, ``R = L ec / (s_d/R - 1)``, and
+    the many-body ``term`` of Eq. 8 if given (its force-measured ``S_i``,
+    :func:`pldem.many_body.volumetric_response`); the axial strain is found by
+    root finding on the :data:`STRENGTH_QUANTILE` of the bond strains.
     """
     G, A = _kinematics(sample)
     free = [c for c in range(A.shape[1]) if c != axis]
@@ -269,32 +349,59 @@ def uniaxial_strength(
     GT = G.T.tocsr()
     nw = G.shape[1]
 
-    def factor(K: Array):
-        """Solver of ``J^T K J dz = -g`` for the bond stiffnesses ``K`` [m].
+    def factor(K: Array, weight: Array | None = None):
+        """Solver of ``J^T H J dz = -g`` for the elongation Hessian ``H`` (:func:`_energy_hessian`).
 
-        Sparse LU of the fluctuation block, Schur complement for the few free
-        strains (they couple every bond).
+        ``K`` [m] its diagonal, ``weight`` [m] the many-body term's ``G`` entries
+        (None: pairs alone).  Sparse LU of the fluctuation block, Schur
+        complement for the few free strains (they couple every bond).
         """
-        lu = splu((GT @ sp.diags(K) @ G).tocsc())
-        Hwe = GT @ (K[:, None] * Af)
-        X = lu.solve(Hwe)
-        S = Af.T @ (K[:, None] * Af) - Hwe.T @ X
+        star = None if weight is None else _star(sample, weight)
+        stiff = None if term is None else term.stiffness
+        if star is None:
+            solve = splu((GT @ sp.diags(K) @ G).tocsc()).solve
+            Hwe = GT @ (K[:, None] * Af)
+            S = Af.T @ (K[:, None] * Af)
+        else:
+            solve = _symmetric_solver(_energy_hessian(G, G, K, star, stiff))
+            Hwe = np.asarray(_energy_hessian(G, Af, K, star, stiff))
+            S = np.asarray(_energy_hessian(Af, Af, K, star, stiff))
+        X = solve(Hwe)
+        S = S - Hwe.T @ X
 
         def step(g: Array) -> Array:
-            y = lu.solve(g[:nw])
+            y = solve(g[:nw])
             de = np.linalg.solve(S, -g[nw:] + Hwe.T @ y)
             return np.concatenate([-y - X @ de, de])
 
         return step
 
-    z_unit = -factor(np.full(L.size, K0))(J.T @ a)  # linear response, unit axial strain
+    # linear response to a unit axial strain: J^T H (J z + a) = 0
+    K_rest = np.full(L.size, float(K0))
+    star_rest = None if term is None else _star(sample, L)
+    stiff = None if term is None else term.stiffness
+    load = np.asarray(_energy_hessian(J, a[:, None], K_rest, star_rest, stiff))[:, 0]
+    z_unit = factor(K_rest, None if term is None else L)(load)
     t_lin = ec / float(np.quantile((J @ z_unit + a) / L, STRENGTH_QUANTILE))
     tol = 1e-8 * K0 * ec * float(L.mean())  # residual force (N): 1e-8 of a bond's peak
 
+    def bond_response(delta: Array) -> tuple[Array, Array, Array | None]:
+        """Bond force ``dE/d delta`` [m] (N), the Hessian's diagonal [m] (N/mm), ``G`` weights."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            F = lj_force(R + delta, R, K0, n)
+            K = lj_stiffness(R + delta, R, K0, n)
+            if term is None:
+                return F, K, None
+            dK = lj_stiffness_derivative(R + delta, R, K0, n)
+        F_mb, K_mb, _, weight = volumetric_response(term, sample.i, sample.j, L, K0, F, K, dK)
+        return F + F_mb, K + K_mb, weight
+
     def residual(t: float, z: Array) -> Array:
         delta = J @ z + a * t
-        with np.errstate(invalid="ignore", divide="ignore"):
-            return J.T @ lj_force(R + delta, R, K0, n)
+        if term is None:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                return J.T @ lj_force(R + delta, R, K0, n)
+        return J.T @ bond_response(delta)[0]
 
     def solve(t: float, z: Array) -> Array:
         """Equilibrium at axial strain ``t`` by Newton from ``z``.
@@ -311,8 +418,8 @@ def uniaxial_strength(
             if size <= tol:
                 return z
             if step is None or size > 0.1 * last:
-                K = lj_stiffness(R + J @ z + a * t, R, K0, n)
-                step = factor(np.maximum(K, 1e-3 * K0) if clip else K)
+                _, K, weight = bond_response(J @ z + a * t)
+                step = factor(np.maximum(K, 1e-3 * K0) if clip else K, weight)
             last = size
             dz = step(g)
             for _ in range(12):
@@ -361,8 +468,7 @@ def uniaxial_strength(
             base_t, base_z = t_new, z_new
         else:
             t_hi, f_hi, f_lo = t_new, f_new, 0.5 * f_lo
-    delta = J @ z_new + a * t_new
-    return float(lj_force(R + delta, R, K0, n) @ a / sample.volume)
+    return float(bond_response(J @ z_new + a * t_new)[0] @ a / sample.volume)
 
 
 def fracture_energy_ratio(sample: Sample, n: float, axis: int = 1) -> float:
@@ -388,21 +494,40 @@ class SampleConstants:
     bonds_per_particle: float
 
 
-def sample_constants(
-    arrangement: str, seed: int, disorder: float, horizon: float, n: float, axis: int, dim: int,
-    cells: int = SAMPLE_CELLS,
-) -> SampleConstants:  # fmt: skip
-    """The :class:`SampleConstants` of the sample of ``seed`` (spacing 1, thickness 1)."""
-    s = periodic_sample(arrangement, seed, disorder, cells, 1.0, 1.0, horizon, dim)
-    C = elastic_response(s, 1.0)
-    full = np.zeros((s.dim,) * 4)
-    for a_, (i, j) in enumerate(_VOIGT[s.dim]):
-        for b_, (k, m_) in enumerate(_VOIGT[s.dim]):
+def voigt_constants(C: Array, axis: int) -> ElasticConstants:
+    """:func:`pldem.calibration.elastic_constants` of a Voigt matrix ``C`` [nv, nv]."""
+    dim = 2 if C.shape[0] == 3 else 3
+    full = np.zeros((dim,) * 4)
+    for a_, (i, j) in enumerate(_VOIGT[dim]):
+        for b_, (k, m_) in enumerate(_VOIGT[dim]):
             for p, q in {(i, j), (j, i)}:
                 for r, t in {(k, m_), (m_, k)}:
                     full[p, q, r, t] = C[a_, b_]
-    el = elastic_constants(full, axis)
-    P = uniaxial_strength(s, 1.0, 1e-4, n, axis) / 1e-4
+    return elastic_constants(full, axis)
+
+
+@lru_cache(maxsize=32)
+def _unit_sample(
+    arrangement: str, seed: int, disorder: float, horizon: float, dim: int, cells: int
+) -> Sample:
+    """The sample of ``seed`` at spacing 1, thickness 1 (kept: a calibration revisits it)."""
+    return periodic_sample(arrangement, seed, disorder, cells, 1.0, 1.0, horizon, dim)
+
+
+def sample_constants(
+    arrangement: str, seed: int, disorder: float, horizon: float, n: float, axis: int, dim: int,
+    cells: int = SAMPLE_CELLS, modulus_ratio: float = 0.0, reference_weight: float = 1.0,
+) -> SampleConstants:  # fmt: skip
+    """The :class:`SampleConstants` of the sample of ``seed`` (spacing 1, thickness 1).
+
+    ``modulus_ratio`` is the many-body term's ``kappa / K0`` (MPa per N/mm; 0:
+    pairs alone) and ``reference_weight`` its ``W_ref`` at spacing 1 (mm^2).
+    """
+    s = _unit_sample(arrangement, seed, disorder, horizon, dim, cells)
+    term = sample_term(s, modulus_ratio, reference_weight)
+    C = elastic_response(s, 1.0, term)
+    el = voigt_constants(C, axis)
+    P = uniaxial_strength(s, 1.0, 1e-4, n, axis, term) / 1e-4
     g = fracture_energy_ratio(s, n, axis)  # planes normal to the loading axis
     return SampleConstants(
         C, el.youngs_modulus, el.poisson_ratio, P, g, 2.0 * s.i.size / s.positions.shape[0]
@@ -412,11 +537,59 @@ def sample_constants(
 @lru_cache(maxsize=64)
 def _mean_constants(
     arrangement: str, disorder: float, horizon: float, n: float, axis: int, dim: int,
-    seeds: tuple[int, ...], cells: int,
+    seeds: tuple[int, ...], cells: int, modulus_ratio: float = 0.0, reference_weight: float = 1.0,
 ) -> tuple[SampleConstants, ...]:  # fmt: skip
     return tuple(
-        sample_constants(arrangement, s, disorder, horizon, n, axis, dim, cells) for s in seeds
+        sample_constants(
+            arrangement,
+            s,
+            disorder,
+            horizon,
+            n,
+            axis,
+            dim,
+            cells,
+            modulus_ratio,
+            reference_weight,
+        )  # fmt: skip
+        for s in seeds
     )
+
+
+def _fit_modulus_ratio(
+    poisson_ratio: float, samples: list[Sample], reference_weight: float, axis: int
+) -> float:
+    """``kappa / K0`` for which the samples' mean Poisson ratio (linear) is ``poisson_ratio``.
+
+    Secant iterations from the lattice-sum estimate of the samples' mean pair
+    Voigt matrix (:func:`pldem.many_body.volumetric_modulus`); the mean ratio
+    grows monotonically with ``kappa``.
+    """
+    dim = samples[0].dim
+
+    def mean_ratio(r: float) -> float:
+        return float(
+            np.mean(
+                [
+                    voigt_constants(
+                        elastic_response(s, 1.0, sample_term(s, r, reference_weight)), axis
+                    ).poisson_ratio
+                    for s in samples
+                ]
+            )
+        )
+
+    pair = np.mean([elastic_response(s, 1.0) for s in samples], axis=0)
+    K0, kappa = volumetric_modulus(1.0, poisson_ratio, float(pair[0, 0]), float(pair[0, 1]), dim)
+    r0 = kappa / K0
+    r1 = r0 + 0.02 * float(pair[0, 0])
+    f0, f1 = mean_ratio(r0) - poisson_ratio, mean_ratio(r1) - poisson_ratio
+    for _ in range(30):
+        if abs(f1) <= 1e-8 or f1 == f0:
+            return r1
+        r0, r1, f0 = r1, r1 - f1 * (r1 - r0) / (f1 - f0), f1
+        f1 = mean_ratio(r1) - poisson_ratio
+    raise ArithmeticError(f"no many-body modulus gives the samples poisson {poisson_ratio!r}")
 
 
 def _scale(dim: int, spacing: float, thickness: float) -> float:
@@ -437,8 +610,14 @@ def calibrate_irregular(
     dim: int = 2,
     seeds: tuple[int, ...] = CALIBRATION_SEEDS,
     cells: int | None = None,
+    poisson_ratio: float | None = None,
+    plane: str = "stress",
 ) -> Calibration:
     """Fit ``K0`` to ``E`` and the critical strain to ``f_t`` on periodic samples.
+
+    With ``poisson_ratio``, the many-body term of Eq. 8 joins the pairs: its
+    ``kappa / K0`` is fitted first to the samples' mean Poisson ratio, then
+    ``K0`` to ``E`` and the critical strain to ``f_t`` with the term.
 
     Parameters
     ----------
@@ -458,12 +637,19 @@ def calibrate_irregular(
         Seeds of the calibration samples.
     cells : int, optional
         Sample size in spacings per side; default :func:`default_cells`.
+    poisson_ratio : float, optional
+        Target Poisson ratio in :data:`pldem.calibration.POISSON_RANGE`; None
+        keeps the set's own (pairs alone).
+    plane : {"stress", "strain"}
+        As in :func:`pldem.calibration.calibrate`.
 
     Returns
     -------
     Calibration
         ``method = "homogenisation"``; ``poisson_ratio``, ``constrained_modulus``,
-        ``anisotropy`` and ``bonds_per_particle`` are the samples' means.
+        ``anisotropy`` and ``bonds_per_particle`` are the samples' means;
+        with the term, ``volumetric_modulus`` and ``reference_weight`` (the
+        samples' mean ``W_i`` at this spacing).
     """
     for name, value in (
         ("youngs_modulus", youngs_modulus),
@@ -477,9 +663,19 @@ def calibrate_irregular(
     if not 0.0 <= disorder <= MAX_DISORDER:
         raise ValueError(f"disorder must be in [0, {MAX_DISORDER}], got {disorder!r}")
     cells = default_cells(dim) if cells is None else cells
+    fit_modulus, fit_ratio = in_plane_target(youngs_modulus, poisson_ratio, plane, dim)
+    ratio, W_ref = 0.0, 1.0
+    if fit_ratio is not None:
+        youngs_modulus = fit_modulus
+        samples = [
+            _unit_sample(arrangement, s, float(disorder), float(horizon), dim, int(cells))
+            for s in seeds
+        ]
+        W_ref = float(np.mean([mean_weight(s) for s in samples]))
+        ratio = _fit_modulus_ratio(fit_ratio, samples, W_ref, int(axis))
     consts = _mean_constants(
         arrangement, float(disorder), float(horizon), float(n), int(axis), dim,
-        tuple(seeds), int(cells),
+        tuple(seeds), int(cells), ratio, W_ref,
     )  # fmt: skip
     scale = _scale(dim, spacing, thickness)
     E1 = float(np.mean([c.youngs_modulus for c in consts])) * scale
@@ -512,6 +708,8 @@ def calibrate_irregular(
         disorder=float(disorder),
         samples=len(consts),
         dim=int(dim),
+        volumetric_modulus=float(ratio * K0 * scale),
+        reference_weight=float(W_ref * spacing**2) if ratio else 0.0,
     )  # fmt: skip
 
 
@@ -523,11 +721,25 @@ def irregular_fracture_ratio(cal: Calibration, thickness: float, axis: int) -> f
     """
     if axis != cal.axis:
         raise ValueError(f"the samples were measured along axis {cal.axis}, not {axis}")
-    consts = _mean_constants(
-        cal.arrangement, cal.disorder, cal.horizon, cal.n, int(cal.axis), cal.dim,
-        CALIBRATION_SEEDS[: cal.samples], default_cells(cal.dim),
-    )  # fmt: skip
-    g = float(np.mean([c.fracture_ratio for c in consts]))
+    g = float(
+        np.mean(
+            [
+                fracture_energy_ratio(
+                    _unit_sample(
+                        cal.arrangement,
+                        seed,
+                        cal.disorder,
+                        cal.horizon,
+                        cal.dim,
+                        default_cells(cal.dim),
+                    ),  # fmt: skip
+                    cal.n,
+                    int(cal.axis),
+                )
+                for seed in CALIBRATION_SEEDS[: cal.samples]
+            ]
+        )
+    )
     return g * cal.spacing ** (3 - cal.dim) / (thickness if cal.dim == 2 else 1.0)
 
 
@@ -549,10 +761,11 @@ def measure(cal: Calibration, seed: int, dim: int = 2, cells: int = SAMPLE_CELLS
     s = periodic_sample(
         cal.arrangement, seed, cal.disorder, cells, cal.spacing, cal.thickness, cal.horizon, dim
     )
-    C = elastic_response(s, cal.K0)
+    term = sample_term(s, cal.volumetric_modulus, cal.reference_weight)
+    C = elastic_response(s, cal.K0, term)
     S = np.linalg.inv(C)
     other = (cal.axis + 1) % s.dim
     E = 1.0 / S[cal.axis, cal.axis]
     nu = -S[cal.axis, other] / S[cal.axis, cal.axis]
-    ft = uniaxial_strength(s, cal.K0, cal.critical_strain, cal.n, cal.axis)
+    ft = uniaxial_strength(s, cal.K0, cal.critical_strain, cal.n, cal.axis, term)
     return Measurement(float(E), float(nu), float(ft))

@@ -69,12 +69,13 @@ class VolumetricTerm:
     modulus : float
         ``kappa`` (MPa): the energy density is ``1/2 kappa n^2``.
     stiffness : ndarray, shape [n]
-        ``kappa V_i / (W_i W_ref)`` per particle (N/mm^3): ``U_i = 1/2 stiffness_i S_i^2``.
-        In the bulk (``W_i = W_ref``) that is ``1/2 kappa V_i n_i^2``; a particle
-        with part of its neighbourhood missing (a face, an edge, a crack tip) has a
-        term weakened in proportion (``W_i / W_ref``), so that the bound on a
-        negative ``kappa`` holds there too (a corner's full-strength term made the
-        3D tangent indefinite at ``nu = 0``).
+        ``kappa V_i / (W_i max(W_i, W_ref))`` per particle (N/mm^3):
+        ``U_i = 1/2 stiffness_i S_i^2``.  In the bulk (``W_i >= W_ref``) that is
+        ``1/2 kappa V_i n_i^2``; a particle with part of its neighbourhood missing
+        (a face, an edge, a crack tip) has a term weakened in proportion
+        (``W_i / W_ref``), so that the bound on a negative ``kappa`` holds there
+        too (a corner's full-strength term made the 3D tangent indefinite at
+        ``nu = 0``).
     normaliser : ndarray, shape [n]
         ``W_i = sum L_b^2`` over the bonds of ``i`` at rest (mm^2); 1 for a
         particle without bonds (its ``n_i`` is then 0).
@@ -102,7 +103,10 @@ def build_volumetric(
 
     ``bonded`` [m] marks the pairs that are bonds at rest (contact-only pairs
     do not count in ``W_i``); ``modulus`` is ``kappa`` (MPa);
-    ``reference_weight`` is the bulk ``W_ref`` (mm^2; default the largest ``W_i``).
+    ``reference_weight`` is the bulk ``W_ref`` (mm^2; default the largest
+    ``W_i``, the bulk value of a lattice).  An irregular set passes the mean
+    ``W_i`` of its calibration samples (:mod:`pldem.homogenisation`): its bulk
+    ``W_i`` scatter, and the largest of them grows with the body.
     """
     n = volumes.shape[0]
     w = np.where(bonded, length**2, 0.0)
@@ -111,7 +115,7 @@ def build_volumetric(
     count = np.bincount(i, minlength=n) + np.bincount(j, minlength=n)
     share: Array = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0).astype(float)
     W_ref = float(W.max()) if reference_weight is None else float(reference_weight)
-    stiffness = modulus * volumes / (W * W_ref)
+    stiffness = modulus * volumes / (W * np.maximum(W, W_ref))
     return VolumetricTerm(float(modulus), stiffness, W, share)
 
 

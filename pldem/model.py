@@ -112,11 +112,13 @@ def build_model(
     constraints: tuple[DirichletSet, ...] | list[DirichletSet],
     contact: bool = True,
     volumetric_modulus: float = 0.0,
+    reference_weight: float | None = None,
 ) -> Model:
     """Derive per-pair constants and the DOF layout and bundle them into a :class:`Model`.
 
     ``volumetric_modulus`` (MPa): ``kappa`` of the many-body term of Eq. 8
     (:func:`pldem.many_body.build_volumetric`); 0 is the pair potential alone.
+    ``reference_weight`` (mm^2): its bulk ``W_ref`` (None: the largest ``W_i``).
     """
     constraints = tuple(constraints)
     for s in constraints:
@@ -150,6 +152,7 @@ def build_model(
                 "the many-body term is defined for the brittle bond law (softening none)"
             )
         volumetric = build_volumetric(
-            particles.volumes, pairs.i, pairs.j, L, pairs.bonded, volumetric_modulus
-        )
+            particles.volumes, pairs.i, pairs.j, L, pairs.bonded, volumetric_modulus,
+            reference_weight,
+        )  # fmt: skip
     return Model(particles, pairs, law, constraints, constants, layout, contact, volumetric)

@@ -5,7 +5,7 @@ import numpy as np
 from pldem.case import build_setup, parse_case
 
 
-def case_text(arr, n, nu, horizon, plane="stress"):
+def case_text(arr, n, nu, horizon, plane="stress", seed=None):
     dim = 3 if arr in ("simple_cubic", "fcc") else 2
     up = ", ".join([str(float(n))] * dim)
     lo = ", ".join(["0.0"] * dim)
@@ -19,7 +19,7 @@ name = "zline"
 region = {{ xmax = 0.001, ymin = {n - 0.001} , zmax = 0.001 }}
 fixed = ["x", "z"]
 """
-    return (
+    text = (
         f'''
 [material]
 E = 10000.0
@@ -29,6 +29,7 @@ plane = "{plane}"
 [particles]
 arrangement = "{arr}"
 spacing = 1.0
+SEED
 [geometry]
 dim = DIM
 lower = [{lo}]
@@ -56,10 +57,15 @@ loaded_set = "pull"
 enabled = false
 '''
     ).replace("DIM", str(dim))
+    text = text.replace("SEED\n", "" if seed is None else f"seed = {seed}\n")
+    if seed is not None:  # an irregular set: its faces by name (no row sits at x = 0)
+        text = text.replace("{ xmax = 0.001 }", '"left"').replace(corner, '"bottom_left"')
+        text = text.replace(f"{{ xmin = {n - 0.001} }}", '"right"')
+    return text
 
 
-def measure(arr, n, nu, horizon, plane="stress"):
-    setup = build_setup(parse_case(case_text(arr, n, nu, horizon, plane)))
+def measure(arr, n, nu, horizon, plane="stress", seed=None):
+    setup = build_setup(parse_case(case_text(arr, n, nu, horizon, plane, seed)))
     runner = setup.make_runner()
     recs = runner.run()
     assert runner.stopped_reason == "", runner.stopped_reason

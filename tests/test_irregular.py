@@ -226,3 +226,78 @@ def test_calibrate_command_reports_the_homogenisation(capsys):
     assert data["youngs_modulus"] == pytest.approx(E) and 0.30 < data["poisson_ratio"] < 0.36
     assert calibrate_cli.main(argv[:-1] + ["--Gc", "0.1"]) == 2
     assert "--Gc" in capsys.readouterr().err
+
+
+# -- the many-body term of Eq. 8 on irregular sets ----------------------------------------------
+@pytest.mark.parametrize("nu", [0.18, 0.3])
+def test_sample_of_disorder_zero_is_the_lattice_with_the_term(nu):
+    """One material two ways: a square lattice "perturbed" by 0, homogenised with the term,
+    has the E, nu and f_t of the lattice sums (``calibrate``; no fluctuation is left)."""
+    from pldem.calibration import calibrate
+    from pldem.homogenisation import (
+        elastic_response,
+        mean_weight,
+        sample_term,
+        uniaxial_strength,
+        voigt_constants,
+    )
+
+    cal = calibrate(E, FT, "square", 1.0, poisson_ratio=nu)
+    s = periodic_sample("perturbed_square", 0, 0.0, cells=16)
+    term = sample_term(s, cal.volumetric_modulus, mean_weight(s))
+    el = voigt_constants(elastic_response(s, cal.K0, term), 0)
+    assert el.youngs_modulus == pytest.approx(E, rel=1e-9)
+    assert el.poisson_ratio == pytest.approx(nu, rel=1e-9)
+    ft = uniaxial_strength(s, cal.K0, cal.critical_strain, cal.n, 0, term)
+    assert ft == pytest.approx(FT, rel=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("arrangement", "disorder", "cells", "nu"),
+    [
+        ("perturbed_square", 0.3, 32, 0.18),
+        ("perturbed_square", 0.3, 32, 0.3),
+        ("poisson_disc", 0.0, 48, 0.18),
+    ],
+)
+def test_many_body_calibration_holds_on_seeds_it_never_saw(arrangement, disorder, cells, nu):
+    """With the term fitted to nu, E, nu and f_t of fresh samples are within 3 % of the request."""
+    cal = calibrate_irregular(E, FT, arrangement, 1.0, disorder=disorder, poisson_ratio=nu)
+    assert cal.volumetric_modulus < 0 and cal.reference_weight > 0  # nu below the pairs' 1/3
+    assert cal.poisson_ratio == pytest.approx(nu, abs=1e-7)
+    for seed in UNSEEN:
+        m = measure(cal, seed, cells=cells)
+        print(arrangement, nu, seed, m)
+        assert m.youngs_modulus == pytest.approx(E, rel=0.03), seed
+        assert m.poisson_ratio == pytest.approx(nu, rel=0.03), seed
+        assert m.tensile_strength == pytest.approx(FT, rel=0.03), seed
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_irregular_block_with_the_term_has_the_requested_poisson_ratio(seed):
+    """The body, not a sample: nu = 0.18 in the bulk of a 60 x 60 perturbed block under
+    uniaxial stress (the term's W_ref comes from the calibration), within 3 %."""
+    from _poisson_block import measure as measure_block
+
+    nu, youngs = measure_block("perturbed_square", 60, 0.18, 5.0, seed=seed)
+    assert nu == pytest.approx(0.18, rel=0.03)
+    assert youngs == pytest.approx(1.0e4, rel=0.05)  # reaction over the core's strain
+
+
+def test_the_term_on_an_irregular_set_builds_from_the_case():
+    from pldem.case import build_setup, parse_case
+
+    text = SMALL.format(seed=5).replace(
+        "tensile_strength = 5.0\n", "tensile_strength = 5.0\npoisson = 0.18\n"
+    )
+    setup = build_setup(parse_case(text + "\n[potential]\nmany_body = true\n"))
+    term, cal = setup.model.volumetric, setup.calibration
+    assert term is not None and cal.method == "homogenisation"
+    assert term.modulus == cal.volumetric_modulus < 0
+    # spacing 2: W_ref is the samples' mean at spacing 1 times 4; the bulk is not weakened
+    W_bulk = term.normaliser >= cal.reference_weight
+    V = setup.model.particles.volumes
+    np.testing.assert_allclose(
+        term.stiffness[W_bulk], term.modulus * V[W_bulk] / term.normaliser[W_bulk] ** 2
+    )
+    assert 0.2 < W_bulk.mean() < 0.8

@@ -16,20 +16,30 @@ from pldem.assembly import (
     pair_response,
 )
 from pldem.case import build_setup, parse_case
+from pldem.particles import perturbed_lattice
 
 CASES = [
     ("square", (4.0, 3.0), -2.0e4),
     ("triangular", (4.0, 3.0), 3.0e4),
     ("simple_cubic", (2.0, 2.0, 2.0), -1.5e4),
     ("fcc", (2.0, 2.0, 2.0), 2.0e4),
+    ("perturbed_square", (4.0, 3.0), -2.0e4),  # irregular: W_ref below some W_i
 ]
 
 
 def _random_state(arrangement, upper, kappa, seed):
-    particles = lattice_box(arrangement, tuple(0.0 for _ in upper), upper, 1.0)
+    lower = tuple(0.0 for _ in upper)
+    if arrangement.startswith("perturbed_"):
+        particles = perturbed_lattice("square", lower, upper, 1.0, 0.3, seed=4)
+    else:
+        particles = lattice_box(arrangement, lower, upper, 1.0)
     law = LennardJonesLaw(K0=1000.0, n=2.0, critical_strain=0.05)
     pairs = find_pairs(particles, 5.0 if len(upper) == 2 else 3.0)
-    model = build_model(particles, pairs, law, [], volumetric_modulus=kappa)
+    W = np.bincount(pairs.i, pairs.length**2, particles.count)
+    W += np.bincount(pairs.j, pairs.length**2, particles.count)
+    reference = float(np.median(W)) if arrangement.startswith("perturbed_") else None
+    model = build_model(particles, pairs, law, [], volumetric_modulus=kappa,
+                        reference_weight=reference)  # fmt: skip
     rng = np.random.default_rng(seed)
     u = rng.normal(scale=0.01, size=particles.positions.shape)
     intact = pairs.bonded.copy()
@@ -180,11 +190,3 @@ def test_case_keys_are_checked():
         parse_case(
             coarse_case_text(steps=2).replace("\n[material]\n", '\n[material]\nplane = "strain"\n')
         )
-
-
-def test_irregular_sets_with_the_term_are_refused():
-    text = coarse_case_text(steps=2).replace("\n[potential]\n", "\n[potential]\nmany_body = true\n")
-    text = text.replace("\n[material]\n", "\n[material]\npoisson = 0.18\n", 1)
-    text = text.replace('arrangement = "square"', 'arrangement = "poisson_disc"\nseed = 1')
-    with pytest.raises(Exception, match="particles.arrangement"):
-        parse_case(text)

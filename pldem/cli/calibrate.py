@@ -240,7 +240,7 @@ def _compute_irregular(
     dim = 2 if args.lattice in IRREGULAR[2] else 3  # (poisson_disc: the 2D set)
     cal = calibrate_irregular(
         args.E, args.ft, args.lattice, args.spacing, args.horizon, args.n, args.thickness,
-        axis, disorder, dim,
+        axis, disorder, dim, poisson_ratio=args.poisson, plane=args.plane,
     )  # fmt: skip
     fp = fracture_properties(cal, args.thickness, axis)
     seeds = f"{CALIBRATION_SEEDS[0]}..{CALIBRATION_SEEDS[cal.samples - 1]}"
@@ -256,7 +256,11 @@ def _compute_irregular(
         ("n (exponent)", f"{cal.n:.6g}", ""),
         ("critical bond strain", f"{cal.critical_strain:.6g}", ""),
         ("E (uniaxial stress)", f"{cal.youngs_modulus:.6g}", "MPa, samples' mean"),
-        ("nu (measured)", f"{cal.poisson_ratio:.6g}", "samples' mean"),
+        (
+            "nu (measured)" if args.poisson is None else "nu (pairs + many-body term)",
+            f"{cal.poisson_ratio:.6g}",
+            "samples' mean",
+        ),
         ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
         ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
         ("f_t", f"{cal.tensile_strength:.6g}", "MPa, 1 % of the bonds at s_d"),
@@ -264,6 +268,8 @@ def _compute_irregular(
         ("l_ch = E G_c / f_t^2", f"{fp.characteristic_length:.6g}", "mm"),
         ("bonds break at", "s_d (peak, Eq. 13)", "brittle"),
     ]
+    if args.poisson is not None:
+        rows.insert(12, ("kappa (many-body term, Eq. 8)", f"{cal.volumetric_modulus:.6g}", "MPa"))
     warnings = []
     if args.nu is not None and abs(args.nu - cal.poisson_ratio) > NU_TOLERANCE * abs(
         cal.poisson_ratio
