@@ -16,12 +16,45 @@ from pldem import (
 E, FT = 2.0e4, 5.0
 
 
-def tension_supports(uy: str) -> str:
+def support(name: str, fixed: str = "", uy: object = None, region: str = "") -> str:
+    """TOML of one ``[[supports]]`` table of a case text.
+
+    Parameters
+    ----------
+    name : str
+        The set's name; also its region unless ``region`` is given.
+    fixed : str
+        The fixed components, as in ``"xy"``; no ``fixed`` key when empty.
+    uy : object
+        The prescribed y displacement (mm), written as it prints (a TOML value);
+        no ``displacement`` key when None.
+    region : str
+        A region name, or a TOML inline table (``"{ ymin = 59.0 }"``).
+
+    Returns
+    -------
+    str
+        The table's lines, each ending with a newline.
+    """
+    region = region or name
+    lines = [
+        "[[supports]]",
+        f'name = "{name}"',
+        f"region = {region}" if region.startswith("{") else f'region = "{region}"',
+    ]
+    if fixed:
+        lines.append("fixed = [" + ", ".join(f'"{c}"' for c in fixed) + "]")
+    if uy is not None:
+        lines.append(f"displacement = {{ y = {uy} }}")
+    return "".join(line + "\n" for line in lines)
+
+
+def tension_supports(uy: object) -> str:
     """TOML of the usual tension supports of the case tests.
 
     Parameters
     ----------
-    uy : str
+    uy : object
         TOML value of the top edge's y displacement (mm).
 
     Returns
@@ -30,43 +63,23 @@ def tension_supports(uy: str) -> str:
         ``bottom`` clamped, ``top`` held in x and moved by ``uy`` in y; starts
         with a blank line and ends with a newline.
     """
-    return f"""
-[[supports]]
-name = "bottom"
-region = "bottom"
-fixed = ["x", "y"]
-
-[[supports]]
-name = "top"
-region = "top"
-fixed = ["x"]
-displacement = {{ y = {uy} }}
-"""
+    return "\n" + support("bottom", "xy") + "\n" + support("top", "x", uy)
 
 
-# Rollers on the bottom face (y only); one corner pinned and a second one held in z so
-# that no rigid motion is left, without restraining the lateral (Poisson) contraction.
-SUPPORTS_3D = """
-[[supports]]
-name = "rollers"
-region = "bottom"
-fixed = ["y"]
+def supports_3d(uy: object) -> str:
+    """TOML of the supports of the 3D case tests, the top face moved by ``uy`` in y.
 
-[[supports]]
-name = "pin"
-region = "bottom_left_back"
-fixed = ["x", "y", "z"]
-
-[[supports]]
-name = "twist"
-region = "bottom_right_back"
-fixed = ["y", "z"]
-
-[[supports]]
-name = "top"
-region = "top"
-displacement = {{ y = {uy} }}
-"""
+    Rollers on the bottom face (y only); one corner pinned and a second one held in z
+    so that no rigid motion is left, without restraining the lateral (Poisson)
+    contraction.  Starts with a blank line and ends with a newline.
+    """
+    tables = [
+        support("rollers", "y", region="bottom"),
+        support("pin", "xyz", region="bottom_left_back"),
+        support("twist", "yz", region="bottom_right_back"),
+        support("top", uy=uy),
+    ]
+    return "\n" + "\n".join(tables)
 
 
 SMALL_CASE = """

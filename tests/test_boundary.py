@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
-from _builders import SUPPORTS_3D, grid2, grid3, tension_supports
+from _builders import grid2, grid3, support, supports_3d, tension_supports
 
 from pldem import cli
 from pldem import kernels as kn
@@ -35,37 +35,16 @@ KUHN = np.array(
     [[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6], [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]]
 )
 
-UNIAXIAL_2D = """
-[material]
+PLATE_2D = """[material]
 E = 2.0e4
 tensile_strength = 5.0
 thickness = 1.0
 [particles]
 spacing = 1.0
 [geometry]
-{geometry}
-[[supports]]
-name = "rollers"
-region = "bottom"
-fixed = ["y"]
-[[supports]]
-name = "pin"
-region = "bottom_left"
-fixed = ["x"]
-[[supports]]
-name = "top"
-region = "top"
-displacement = {{ y = 1e-5 }}
-[loading]
-steps = 1
-loaded_set = "top"
-[fracture]
-enabled = false
 """
 
-UNIAXIAL_3D = (
-    """
-[material]
+SOLID_3D = """[material]
 E = 2.0e4
 tensile_strength = 5.0
 [particles]
@@ -73,17 +52,23 @@ arrangement = "simple_cubic"
 spacing = 1.0
 [geometry]
 dim = 3
-{geometry}
 """
-    # still a template of {geometry}: SUPPORTS_3D keeps its braces doubled
-    + SUPPORTS_3D.replace("{uy}", "1e-5")
-    + """[loading]
-steps = 1
-loaded_set = "top"
-[fracture]
-enabled = false
-"""
-)
+
+
+def one_step(body: str, supports: str, loading: str = 'loaded_set = "top"\n') -> str:
+    """Case text: ``body`` ([material] to [geometry]), ``supports``, one step, no fracture."""
+    return f"\n{body}\n{supports}[loading]\nsteps = 1\n{loading}[fracture]\nenabled = false\n"
+
+
+def uniaxial_2d(geometry: str) -> str:
+    """A plate of ``geometry`` on rollers and a pin, its top pulled in y by 1e-5."""
+    rollers = support("rollers", "y", region="bottom") + support("pin", "x", region="bottom_left")
+    return one_step(PLATE_2D + geometry, rollers + support("top", uy="1e-5"))
+
+
+def uniaxial_3d(geometry: str) -> str:
+    """A simple cubic solid of ``geometry`` on :func:`supports_3d`, its top pulled by 1e-5."""
+    return one_step(SOLID_3D + geometry, supports_3d("1e-5"))
 
 
 # -- structured meshes ---------------------------------------------------------------------
@@ -92,15 +77,21 @@ def keep_cells(pts, cells, drop) -> np.ndarray:
     return cells[~drop(pts[cells].mean(axis=1))]
 
 
-def split_nodes(pts, cells, on_slit, right) -> tuple[np.ndarray, np.ndarray]:
-    """Duplicate the nodes ``on_slit(x) -> bool`` for the cells with ``right(centroid)``."""
-    dup = np.flatnonzero(on_slit(pts))
+def slit_body(tmp_path: Path, case, pts, cells, cell_type: str, x0: float, y0: float):
+    """The body of ``case(geometry)`` from a mesh with a zero-width slit at x = x0, y >= y0.
+
+    The nodes on the slit above ``y0`` (its tip is shared) are duplicated for the cells
+    to its right, so that the two sides do not share them.
+    """
+    dup = np.flatnonzero((pts[:, 0] == x0) & (pts[:, 1] > y0))
     copy = np.arange(pts.shape[0])
     copy[dup] = pts.shape[0] + np.arange(dup.size)
     cells = cells.copy()
-    sel = right(pts[cells].mean(axis=1))
+    centroid = pts[cells].mean(axis=1)
+    sel = (centroid[:, 0] > x0) & (centroid[:, 1] > y0)
     cells[sel] = copy[cells[sel]]
-    return np.concatenate([pts, pts[dup]]), cells
+    name = write(tmp_path / "slit.vtu", np.concatenate([pts, pts[dup]]), [(cell_type, cells)])
+    return body(case(f'mesh = "{name}"'), str(tmp_path / "c.toml"))
 
 
 def lattice_order(pts, cells) -> np.ndarray:
@@ -196,16 +187,16 @@ def kinds_3d(tmp: Path) -> dict[str, tuple[str, str]]:
 def test_every_body_kind_has_the_stiffness_of_its_rectangle(tmp_path, dim):
     """Outline, outline with a hole, mesh fills and mesh cells (2D), mesh fills and cells (3D)
     on lattice rows: the same particles, bonds and uniaxial stiffness as the rectangle/box."""
-    template = UNIAXIAL_2D if dim == 2 else UNIAXIAL_3D
+    case = uniaxial_2d if dim == 2 else uniaxial_3d
     source = str(tmp_path / "case.toml")  # meshes are found next to it
     kinds = kinds_2d(tmp_path) if dim == 2 else kinds_3d(tmp_path)
     reference: dict[str, tuple] = {}
     for name, (geometry, equivalent) in kinds.items():
         if equivalent not in reference:
-            text = template.format(geometry=equivalent)
+            text = case(equivalent)
             reference[equivalent] = (body(text), stiffness(text)[1])
         (parts_ref, pairs_ref), k_ref = reference[equivalent]
-        text = template.format(geometry=geometry)
+        text = case(geometry)
         if "cells" in geometry:  # the cells are the particles: no lattice spacing
             text = text.replace("spacing = 1.0\n", "")
         particles, pairs = body(text, source)
@@ -357,25 +348,8 @@ def test_l_panel_outline_equals_the_notched_square_and_an_fe_solution():
 # -- no bondless particles, and info's counts -------------------------------------------
 def disc_case(vertices: list) -> str:
     """Case text of a plate with the outline ``vertices``, pulled in y by one step."""
-    return (
-        f"""
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-thickness = 1.0
-[particles]
-spacing = 1.0
-[geometry]
-[[geometry.outline]]
-vertices = {vertices}
-"""
-        + tension_supports("-1e-4")
-        + """[loading]
-steps = 1
-[fracture]
-enabled = false
-"""
-    )
+    outline = f"[[geometry.outline]]\nvertices = {vertices}"
+    return one_step(PLATE_2D + outline, tension_supports("-1e-4"), loading="")
 
 
 def test_a_polygonal_disc_with_vertices_on_lattice_sites_keeps_every_bond(tmp_path, capsys):
@@ -395,8 +369,8 @@ def test_a_polygonal_disc_with_vertices_on_lattice_sites_keeps_every_bond(tmp_pa
 
 def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
     """An L-shaped outline with a crack, a hole and a notch: each cause counted apart."""
-    text = UNIAXIAL_2D.format(
-        geometry="[[geometry.outline]]\n"
+    text = uniaxial_2d(
+        "[[geometry.outline]]\n"
         "vertices = [[0, 0], [10, 0], [10, 10], [20, 10], [20, 30], [0, 30]]\n"
         "[[geometry.cracks]]\nstart = [-1.0, 20.5]\nend = [4.5, 20.5]\n"
         "[[geometry.holes]]\ncenter = [14.5, 25.5]\nradius = 1.5\n"
@@ -427,7 +401,7 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
 
 def test_a_polygon_notch_on_lattice_rows_equals_the_box_notch():
     """Bonds along a notch's edges or from particles on them stay (they used to be cut)."""
-    square = UNIAXIAL_2D.format(geometry="lower = [0.0, 0.0]\nupper = [10.0, 10.0]\n{notch}")
+    square = uniaxial_2d("lower = [0.0, 0.0]\nupper = [10.0, 10.0]\n{notch}")
     poly = "[[geometry.notches]]\nvertices = [[2.0, 2.0], [6.0, 2.0], [6.0, 6.0], [2.0, 6.0]]"
     box = "[[geometry.notches]]\nlower = [2.0, 2.0]\nupper = [6.0, 6.0]"
     p_poly, pairs_poly = body(square.replace("{notch}", poly))
@@ -447,22 +421,15 @@ def test_a_zero_width_slit_of_an_outline_or_a_mesh_is_a_crack(tmp_path):
     (with a vertex on a bond's line), and as a quad mesh with duplicated nodes; both equal
     the square with the crack (5.5, 11) -> (5.5, 5), mouth and tip included."""
     crack = body(
-        UNIAXIAL_2D.format(
-            geometry="lower = [0.0, 0.0]\nupper = [10.0, 10.0]\n"
+        uniaxial_2d(
+            "lower = [0.0, 0.0]\nupper = [10.0, 10.0]\n"
             "[[geometry.cracks]]\nstart = [5.5, 11.0]\nend = [5.5, 5.0]"
         )
     )
     ring = "[[0, 0], [10, 0], [10, 10], [5.5, 10], [5.5, 7], [5.5, 5], [5.5, 10], [0, 10]]"
-    outline = body(UNIAXIAL_2D.format(geometry=f"[[geometry.outline]]\nvertices = {ring}"))
+    outline = body(uniaxial_2d(f"[[geometry.outline]]\nvertices = {ring}"))
     pts, quads = grid2(np.r_[np.arange(6), 5.5, np.arange(6, 11)], np.arange(11))
-    pts, quads = split_nodes(
-        pts,
-        quads,
-        lambda p: (p[:, 0] == 5.5) & (p[:, 1] > 5.0),  # the tip node is shared
-        lambda c: (c[:, 0] > 5.5) & (c[:, 1] > 5.0),
-    )
-    name = write(tmp_path / "slit.vtu", pts, [("quad", quads)])
-    mesh = body(UNIAXIAL_2D.format(geometry=f'mesh = "{name}"'), str(tmp_path / "c.toml"))
+    mesh = slit_body(tmp_path, uniaxial_2d, pts, quads, "quad", 5.5, 5.0)
     for particles, pairs in (outline, mesh):
         np.testing.assert_array_equal(particles.positions, crack[0].positions)
         np.testing.assert_array_equal(pairs.bonded, crack[1].bonded)
@@ -476,22 +443,18 @@ def test_a_zero_width_slit_of_an_outline_or_a_mesh_is_a_crack(tmp_path):
 
 def test_a_3d_mesh_slit_of_duplicated_nodes_is_a_crack(tmp_path):
     """Hexahedra with duplicated nodes on x = 2.5, y >= 3 equal the box with that crack."""
-    template = UNIAXIAL_3D.replace('"bottom_right_back"', '"bottom_right_front"')
+
+    def case(geometry: str) -> str:
+        return uniaxial_3d(geometry).replace('"bottom_right_back"', '"bottom_right_front"')
+
     crack = body(
-        template.format(
-            geometry="lower = [0.0, 0.0, 0.0]\nupper = [6.0, 6.0, 2.0]\n[[geometry.cracks]]\n"
+        case(
+            "lower = [0.0, 0.0, 0.0]\nupper = [6.0, 6.0, 2.0]\n[[geometry.cracks]]\n"
             "vertices = [[2.5, 3.0, -1.0], [2.5, 7.0, -1.0], [2.5, 7.0, 3.0], [2.5, 3.0, 3.0]]"
         )
     )
     pts, hexes = grid3(np.r_[0, 1, 2, 2.5, 3, 4, 5, 6], np.arange(7), np.arange(3))
-    pts, hexes = split_nodes(
-        pts,
-        hexes,
-        lambda p: (p[:, 0] == 2.5) & (p[:, 1] > 3.0),  # the tip edge is shared
-        lambda c: (c[:, 0] > 2.5) & (c[:, 1] > 3.0),
-    )
-    name = write(tmp_path / "slit3.vtu", pts, [("hexahedron", hexes)])
-    particles, pairs = body(template.format(geometry=f'mesh = "{name}"'), str(tmp_path / "c.toml"))
+    particles, pairs = slit_body(tmp_path, case, pts, hexes, "hexahedron", 2.5, 3.0)
     np.testing.assert_array_equal(particles.positions, crack[0].positions)
     assert (~crack[1].bonded).sum() > 0
     np.testing.assert_array_equal(pairs.bonded, crack[1].bonded)

@@ -10,6 +10,7 @@ import sys
 from typing import Any
 
 import pytest
+from _builders import support
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -23,7 +24,8 @@ else:  # pragma: no cover
 
 # A small valid case touching every section: 11 x 16 particles with a crack, a hole,
 # a notch, an edge and a box region.  max_count keeps mutated sizes cheap.
-BASE_TEXT = """
+BASE_TEXT = (
+    """
 [case]
 title = "property base"
 
@@ -61,18 +63,11 @@ n = 2.0
 horizon = 5.0
 contact = true
 contact_exponent = 3.0
-
-[[supports]]
-name = "bottom"
-region = "bottom"
-fixed = ["x", "y"]
-
-[[supports]]
-name = "top"
-region = { ymin = 59.0 }
-fixed = ["x"]
-displacement = { y = 0.1 }
-
+"""
+    + support("bottom", "xy")
+    + "\n"
+    + support("top", "x", 0.1, region="{ ymin = 59.0 }")
+    + """
 [loading]
 steps = 5
 max_cutbacks = 4
@@ -94,6 +89,7 @@ tangent = "exact"
 directory = "out/property"
 every = 2
 """
+)
 BASE = tomllib.loads(BASE_TEXT)
 
 _BARE = re.compile(r"^[A-Za-z0-9_-]+$")

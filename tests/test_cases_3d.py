@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _builders import support
 
 from pldem import cli
 from pldem.case import CaseError, build_setup, load_case, parse_case
@@ -168,7 +169,8 @@ def test_cli_runs_the_case_and_paraview_opens_it(name, tmp_path):
 
 
 # -- 3D case-format validation ---------------------------------------------------------------
-BASE_3D = """
+BASE_3D = (
+    """
 [material]
 E = 2.0e4
 tensile_strength = 5.0
@@ -181,16 +183,11 @@ dim = 3
 lower = [0.0, 0.0, 0.0]
 upper = [4.0, 8.0, 3.0]
 
-[[supports]]
-name = "bottom"
-region = "bottom"
-fixed = ["x", "y", "z"]
-
-[[supports]]
-name = "top"
-region = "top"
-displacement = { y = 0.001 }
 """
+    + support("bottom", "xyz")
+    + "\n"
+    + support("top", uy=0.001)
+)
 
 BASE_2D = (
     BASE_3D.replace("dim = 3\n", "")
@@ -212,12 +209,12 @@ def test_3d_base_builds_with_defaults():
 
 def test_3d_faces_edges_corners_and_boxes():
     text = BASE_3D + "".join(
-        f'\n[[supports]]\nname = "{n}"\nregion = {r}\nfixed = ["z"]\n'
+        "\n" + support(n, "z", region=r)
         for n, r in (
-            ("front", '"front"'),
-            ("back", '"back"'),
-            ("edge", '"left_front"'),
-            ("corner", '"top_right_front"'),
+            ("front", "front"),
+            ("back", "back"),
+            ("edge", "left_front"),
+            ("corner", "top_right_front"),
             ("box", "{ xmin = 1.0, xmax = 2.0, zmin = 1.0, zmax = 1.0 }"),
         )
     )

@@ -7,7 +7,7 @@ from pathlib import Path
 import meshio
 import numpy as np
 import pytest
-from _builders import SUPPORTS_3D, grid2, grid3
+from _builders import grid2, grid3, supports_3d
 
 from pldem.case import CaseError, build_setup, parse_case
 from pldem.geometry import inside_rings
@@ -187,8 +187,8 @@ def test_geo_file_is_meshed_with_gmsh(tmp_path):
 
 
 # -- through the case format ------------------------------------------------------------------
-MESH_CASE = (
-    """
+def mesh_case_text(mesh: str, mode: str, particles: str, uy: float) -> str:
+    return f"""
 [material]
 E = 2.0e4
 tensile_strength = 5.0
@@ -200,20 +200,17 @@ tensile_strength = 5.0
 dim = 3
 mesh = "{mesh}"
 {mode}
-"""
-    + SUPPORTS_3D
-    + """
+{supports_3d(uy)}
 [loading]
 steps = 1
 
 [fracture]
 enabled = false
 """
-)
 
 
 def mesh_case(tmp_path: Path, mesh: str, mode: str, particles: str, uy: float) -> str:
-    text = MESH_CASE.format(mesh=mesh, mode=mode, particles=particles, uy=uy)
+    text = mesh_case_text(mesh, mode, particles, uy)
     path = tmp_path / "case.toml"
     path.write_text(text)
     return str(path)
@@ -237,7 +234,7 @@ def test_hex_cells_case_equals_the_lattice_case(tmp_path):
     source = mesh_case(tmp_path, "bar.msh", 'mesh_mode = "cells"', "", uy)  # relative path
     setup_m, _, rec_m = run(Path(source).read_text(), source)
     assert setup_m.model.particles.count == 240 and setup_m.model.particles.arrangement == "custom"
-    lattice = MESH_CASE.format(mesh="x", mode="", particles="spacing = 1.0", uy=uy)
+    lattice = mesh_case_text("x", "", "spacing = 1.0", uy)
     lattice = lattice.replace('mesh = "x"', "lower = [0.5, 0.5, 0.5]\nupper = [5.5, 9.5, 3.5]")
     setup_l, _, rec_l = run(lattice, "<lattice>")
     assert setup_l.model.particles.count == 240

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _builders import SUPPORTS_3D
+from _builders import supports_3d
 
 from pldem.assembly import pair_response
 from pldem.calibration import lattice_elasticity
@@ -43,7 +43,7 @@ def case_3d(arrangement: str, upper: tuple[float, float, float]) -> str:
     return (
         COMMON.format(thickness=1.0, arrangement=arrangement)
         + f"\n[geometry]\ndim = 3\nlower = [0.0, 0.0, 0.0]\nupper = {list(upper)}\n"
-        + SUPPORTS_3D.format(uy=STRAIN * upper[1])
+        + supports_3d(STRAIN * upper[1])
     )
 
 
