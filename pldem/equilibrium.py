@@ -57,7 +57,7 @@ from .options import Options, option
 from .pair_laws import well_depth
 from .runtime import hugepage_advice
 from .share import Comm, Share, serial_share
-from .specs import Boolean, Integer, Number, String
+from .specs import TOLERANCE, Boolean, Integer, String
 from .state import State
 
 Array = NDArray[np.float64]
@@ -88,17 +88,9 @@ class NewtonOptions(Options):
     solver's best (Newton's quadratic rate).
     """
 
-    rtol: float = option(
-        1e-8,
-        Number(0.0, 1.0, open_low=True, open_high=True),
-        "-",
-        "residual tolerance relative to the reaction scale",
-    )
+    rtol: float = option(1e-8, TOLERANCE, "-", "residual tolerance relative to the reaction scale")
     utol: float = option(
-        1e-6,
-        Number(0.0, 1.0, open_low=True, open_high=True),
-        "-",
-        "increment tolerance relative to the displacement scale",
+        1e-6, TOLERANCE, "-", "increment tolerance relative to the displacement scale"
     )
     max_iterations: int = option(
         100, Integer(1, 100_000), "-", "Newton iterations per increment before giving up"

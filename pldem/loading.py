@@ -39,7 +39,7 @@ from .linear_solvers import LinearSolver
 from .model import Model
 from .options import Options, option
 from .share import Comm
-from .specs import Boolean, Integer, Number, String
+from .specs import TOLERANCE, Boolean, Integer, Number, String
 from .state import State, initial_state
 
 Array = NDArray[np.float64]
@@ -100,10 +100,7 @@ class SteppingOptions(Options):
         "and the history is the saw-tooth path of sequentially linear analysis",
     )
     event_tolerance: float = option(
-        1e-3,
-        Number(0.0, 1.0, open_low=True, open_high=True),
-        "-",
-        "event mode: accepted overshoot of `s/s_d` above 1",
+        1e-3, TOLERANCE, "-", "event mode: accepted overshoot of `s/s_d` above 1"
     )
     max_event_iterations: int = 40
 

@@ -232,6 +232,10 @@ class Number(Spec):
         return text + (", `-inf` and `inf` allowed" if self.allow_inf else "")
 
 
+TOLERANCE = Number(0.0, 1.0, open_low=True, open_high=True)
+"""A relative tolerance: a number strictly between 0 and 1."""
+
+
 @dataclass(frozen=True)
 class Integer(Spec):
     """An integer (a float is refused: a step count of 2.5 is a mistake).
