@@ -493,8 +493,7 @@ def fill_mesh(
     refitted to the kept particles (:func:`pldem.particles.refit_radii`).
     """
     lower, upper = mesh.bounds
-    box = particle_box(arrangement, tuple(lower), tuple(upper), spacing, thickness, seed, disorder)
-    return refit_radii(box.subset(inside_mesh(box.positions, mesh, spacing)))
+    return _fill(mesh_region(mesh), lower, upper, arrangement, spacing, thickness, seed, disorder)
 
 
 def fill_polygon(
@@ -514,11 +513,23 @@ def fill_polygon(
     and ``disorder`` and filtered the same way (radii refitted).
     """
     pts = np.concatenate([np.asarray(r, dtype=float) for r in rings])
-    box = particle_box(
-        arrangement, tuple(pts.min(axis=0)), tuple(pts.max(axis=0)), spacing, thickness,
-        seed, disorder,
-    )  # fmt: skip
-    return refit_radii(box.subset(in_body(ring_region(rings), box.positions, spacing)))
+    lower, upper = pts.min(axis=0), pts.max(axis=0)
+    return _fill(ring_region(rings), lower, upper, arrangement, spacing, thickness, seed, disorder)
+
+
+def _fill(
+    region: Region,
+    lower: Array,
+    upper: Array,
+    arrangement: str,
+    spacing: float,
+    thickness: float,
+    seed: int,
+    disorder: float,
+) -> Particles:
+    """Sites of ``particle_box`` over ``[lower, upper]`` in ``region`` or on it, radii refitted."""
+    box = particle_box(arrangement, tuple(lower), tuple(upper), spacing, thickness, seed, disorder)
+    return refit_radii(box.subset(in_body(region, box.positions, spacing)))
 
 
 def mean_nearest_distance(positions: Array) -> float:
