@@ -418,8 +418,7 @@ class CholmodSolver(LinearSolver):
         t0 = time.perf_counter()
         with blas_threads(1):
             x = factor.solve_A(b)
-        self.stats["solves"] += 1
-        self.stats["solve_time"] += time.perf_counter() - t0
+        self._count_solve(0.0, time.perf_counter() - t0)
         return np.asarray(x).ravel()
 
     def describe(self) -> str:
@@ -455,9 +454,7 @@ class SuperLUSolver(LinearSolver):
         t1 = time.perf_counter()
         x = lu.solve(b)
         self.stats["factorizations"] += 1
-        self.stats["solves"] += 1
-        self.stats["factor_time"] += t1 - t0
-        self.stats["solve_time"] += time.perf_counter() - t1
+        self._count_solve(t1 - t0, time.perf_counter() - t1)
         if not np.all(np.isfinite(x)):
             raise LinearSolveError("SuperLU returned a non-finite solution (singular matrix)")
         return x
@@ -528,10 +525,7 @@ class AMGSolver(LinearSolver):
         # iterating to maxiter
         tol = self.tol if rtol is None else max(float(rtol), self.tol)
         x, its, ok = preconditioned_cg(A, b, M.matvec, tol, self.maxiter)
-        self.stats["factor_time"] += t1 - t0
-        self.stats["solve_time"] += time.perf_counter() - t1
-        self.stats["solves"] += 1
-        self.stats["iterations"] += its
+        self._count_solve(t1 - t0, time.perf_counter() - t1, its)
         if not ok and its < self.maxiter:
             raise NotPositiveDefiniteError(f"AMG-CG met negative curvature ({its} iterations)")
         if not ok or not np.all(np.isfinite(x)):

@@ -240,11 +240,8 @@ class PetscSolver(LinearSolver):
         finally:
             self.stats["factorizations"] += 1
         t2 = time.perf_counter()
-        self.stats["factor_time"] += t1 - t0
-        self.stats["solve_time"] += t2 - t1
         its = int(self.ksp.getIterationNumber())
-        self.stats["solves"] += 1
-        self.stats["iterations"] += its
+        self._count_solve(t1 - t0, t2 - t1, its)
         reason = self.ksp.getConvergedReason()
         if reason in (R.DIVERGED_INDEFINITE_PC, R.DIVERGED_INDEFINITE_MAT):
             raise NotPositiveDefiniteError(f"PETSc {self.ksp_type}: indefinite (reason {reason})")

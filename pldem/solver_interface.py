@@ -65,6 +65,13 @@ class LinearSolver:
         """One-line description for logs."""
         return self.name
 
+    def _count_solve(self, factor_time: float, solve_time: float, iterations: int = 0) -> None:
+        """Add one solve to ``stats``: its set-up and solve times (s) and its iterations."""
+        self.stats["solves"] += 1
+        self.stats["factor_time"] += factor_time
+        self.stats["solve_time"] += solve_time
+        self.stats["iterations"] += iterations
+
     def reset(self) -> None:
         """Forget what is reused between calls (factors, hierarchies), keeping the analysis."""
 
