@@ -357,7 +357,9 @@ def dart_throwing(
         if periodic:
             darts = np.minimum(darts, np.nextafter(size, 0.0))  # [0, size) for the tree
         if pts.shape[0]:
-            d, _ = cKDTree(pts, boxsize=box).query(darts, distance_upper_bound=min_distance)
+            d, _ = cKDTree(pts, boxsize=box).query(
+                darts, distance_upper_bound=min_distance, workers=-1
+            )
             darts = darts[~(d < min_distance)]
         if darts.shape[0] > 1:
             close = cKDTree(darts, boxsize=box).query_pairs(

@@ -28,7 +28,7 @@ import argparse
 import json
 import math
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..calibration import (
     calibrate,
@@ -40,6 +40,9 @@ from ..calibration import (
 from ..homogenisation import CALIBRATION_SEEDS, calibrate_irregular, default_cells
 from ..pair_laws import SOFTENING_SHAPES, peak_ratio, work_ratio
 from ..particles import ARRANGEMENTS, IRREGULAR, MAX_DISORDER, is_irregular
+
+if TYPE_CHECKING:
+    from ..calibration import Calibration
 
 IRREGULAR_NAMES = IRREGULAR[2] + IRREGULAR[3][:2]
 
@@ -179,20 +182,11 @@ def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[
     implied_gc = " (implied)" if args.Gc is None else ""
     rows = [
         ("lattice", cal.arrangement, ""),
-        ("spacing", f"{cal.spacing:.6g}", "mm"),
-        ("horizon", f"{cal.horizon:.6g}", "mean radii"),
-        ("neighbours per particle", f"{cal.bonds_per_particle}", ""),
-        ("K0 (pair stiffness)", f"{cal.K0:.6g}", "N/mm"),
-        ("n (exponent)", f"{cal.n:.6g}", ""),
-        ("critical bond strain", f"{cal.critical_strain:.6g}", ""),
+        *_pair_rows(cal, ""),
         ("R (nearest bond)", f"{R_nn:.6g}", "mm"),
         ("peak force (nearest bond)", f"{cal.peak_force_nearest:.6g}", "N"),
         ("E (uniaxial stress)", f"{cal.youngs_modulus:.6g}", "MPa"),
-        (
-            "nu (lattice)" if args.poisson is None else "nu (pairs + many-body term)",
-            f"{cal.poisson_ratio:.6g}",
-            "" if args.plane == "stress" else "in-plane (plane strain)",
-        ),
+        _poisson_row(cal, args, "nu (lattice)", ""),
         ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
         ("shear modulus C_xyxy", f"{el.shear_modulus:.6g}", "MPa"),
         ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
@@ -232,6 +226,28 @@ def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[
     return rows, warnings, data
 
 
+def _pair_rows(cal: Calibration, neighbours: str) -> list[tuple[str, str, str]]:
+    """The rows of the pair law's fit: spacing, horizon, neighbours, K0, n, critical strain."""
+    return [
+        ("spacing", f"{cal.spacing:.6g}", "mm"),
+        ("horizon", f"{cal.horizon:.6g}", "mean radii"),
+        ("neighbours per particle", f"{cal.bonds_per_particle}", neighbours),
+        ("K0 (pair stiffness)", f"{cal.K0:.6g}", "N/mm"),
+        ("n (exponent)", f"{cal.n:.6g}", ""),
+        ("critical bond strain", f"{cal.critical_strain:.6g}", ""),
+    ]
+
+
+def _poisson_row(
+    cal: Calibration, args: argparse.Namespace, own: str, note: str
+) -> tuple[str, str, str]:
+    """The Poisson-ratio row: the arrangement's ``own`` ratio, or the fitted one."""
+    name = own if args.poisson is None else "nu (pairs + many-body term)"
+    if args.plane != "stress":
+        note = ", ".join(filter(None, (note, "in-plane (plane strain)")))
+    return (name, f"{cal.poisson_ratio:.6g}", note)
+
+
 def _compute_irregular(
     args: argparse.Namespace, axis: int
 ) -> tuple[list[tuple[str, str, str]], list[str], dict]:
@@ -249,18 +265,9 @@ def _compute_irregular(
         ("measured by", "homogenisation", f"{cal.samples} periodic samples, seeds {seeds}"),
         ("sample size", f"{default_cells(cal.dim)}", "spacings a side"),
         ("disorder", f"{cal.disorder:g}", "spacings"),
-        ("spacing", f"{cal.spacing:.6g}", "mm"),
-        ("horizon", f"{cal.horizon:.6g}", "mean radii"),
-        ("neighbours per particle", f"{cal.bonds_per_particle}", "mean"),
-        ("K0 (pair stiffness)", f"{cal.K0:.6g}", "N/mm"),
-        ("n (exponent)", f"{cal.n:.6g}", ""),
-        ("critical bond strain", f"{cal.critical_strain:.6g}", ""),
+        *_pair_rows(cal, "mean"),
         ("E (uniaxial stress)", f"{cal.youngs_modulus:.6g}", "MPa, samples' mean"),
-        (
-            "nu (measured)" if args.poisson is None else "nu (pairs + many-body term)",
-            f"{cal.poisson_ratio:.6g}",
-            "samples' mean",
-        ),
+        _poisson_row(cal, args, "nu (measured)", "samples' mean"),
         ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
         ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
         ("f_t", f"{cal.tensile_strength:.6g}", "MPa, 1 % of the bonds at s_d"),
