@@ -233,7 +233,7 @@ class Potential(Options):
         "",
         "add the many-body term of Eq. 8 (a volumetric energy per particle, docs/model.md "
         "section 10) so that `material.poisson` is honoured; brittle bonds "
-        "(`tensile_strength` alone), one process",
+        "(`tensile_strength` alone), also under `mpirun`",
     )
     damage: bool = option(
         True,

@@ -331,7 +331,7 @@ class EquilibriumSolver:
         before any shift.
         """
         self.system.assemble(resp, active)
-        if self.share.comm.all(bool(np.all(resp.K >= 0))):
+        if self.share.pair_all(resp.K >= 0):
             return self.linear_solve(rhs, report, rtol)
         try:
             return self.system.solve(rhs, rtol)

@@ -30,6 +30,7 @@ Errors: a tangent that is not positive definite raises
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, Protocol
 
 import numpy as np
@@ -45,6 +46,7 @@ from .linear_solvers import (
     rigid_body_modes,
 )
 from .model import Model
+from .share import Share, serial_share
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -52,6 +54,9 @@ BoolArray = NDArray[np.bool_]
 
 MANY_BODY_MAX_ITERATIONS = 60
 """Flexible-CG iterations allowed on the whole tangent with the many-body term."""
+
+MANY_BODY_PRECONDITIONER_RTOL = 1e-4
+"""Relative residual asked of the pair tangent's solver as the many-body preconditioner."""
 
 
 class TangentSystem(Protocol):
@@ -110,6 +115,159 @@ def shift_scale(diagonal: Array, largest: float) -> Array:
     return np.where(diagonal > 0, diagonal, largest or 1.0)
 
 
+def many_body_operator(
+    model: Model, A: sp.csc_matrix, resp: PairResponse, active: BoolArray | None
+) -> Callable[[Array], Array]:
+    """Product of free-DOF vectors with the whole tangent: pair matrix ``A`` plus the term.
+
+    ``A`` [f, f] is the assembled (possibly shifted) pair tangent of ``model``,
+    ``resp`` the pair response it came from (with the many-body ``G`` weights),
+    ``active`` [f] the free DOFs taking part (None: all); the many-body part
+    (:func:`pldem.assembly.many_body_product`) is applied matrix-free.  On a
+    distributed rank the entries of owned DOFs are exact when the argument
+    holds the ghost values too (:mod:`pldem.parallel.decomposition`).
+    """
+    from .assembly import many_body_product
+
+    free, n_dofs = model.layout.free, model.n_dofs
+
+    def product(x: Array) -> Array:
+        full = np.zeros(n_dofs)
+        full[free] = x if active is None else np.where(active, x, 0.0)
+        extra = many_body_product(model, resp, full)[free]
+        if active is not None:
+            extra = np.where(active, extra, 0.0)
+        return A @ x + extra
+
+    return product
+
+
+def flexible_cg(
+    product: Callable[[Array], Array],
+    precondition: Callable[[Array], Array],
+    rhs: Array,
+    share: Share,
+    owned: BoolArray | None,
+    rtol: float | None,
+    stats: dict[str, Any],
+) -> Array:
+    """Flexible (Polak-Ribiere) preconditioned CG for the tangent with the many-body term.
+
+    The pair tangent is the whole one minus ``G^T D G`` (:mod:`pldem.many_body`),
+    a perturbation of relative size ``|kappa| / (dim^2 K_pair)``, so a few
+    iterations suffice; the preconditioner is the pair tangent's own solver,
+    asked for a loose tolerance, hence the flexible form.  The serial and the
+    distributed systems both call it.
+
+    Parameters
+    ----------
+    product : callable
+        ``v [f_local] -> A v`` with the whole tangent; read on the owned entries.
+    precondition : callable
+        ``r [f_local] -> z [f_local]``: an approximate solve with the pair tangent
+        that reads ``r`` on the owned entries and returns ``z`` on every local
+        entry (owned and ghost), so the search directions, and the solution,
+        carry their ghost values and ``product`` needs no exchange of its own.
+    rhs : ndarray, shape [f_local]
+        Read on the owned entries.
+    share : Share
+        The reductions (:meth:`~pldem.share.Share.dot`,
+        :meth:`~pldem.share.Share.norm`): a serial share's are the plain numpy ones.
+    owned : ndarray of bool, shape [f_local], or None
+        The entries this process counts (``Share.free_owned``; None: all).
+    rtol : float or None
+        Relative residual asked (None: 1e-11), never below 1e-14.
+    stats : dict
+        The linear solver's counters: ``many_body_cg`` grows by the iterations.
+
+    Returns
+    -------
+    ndarray, shape [f_local]
+
+    Raises
+    ------
+    NotPositiveDefiniteError
+        A direction of non-positive curvature (as a failed Cholesky would).
+    LinearSolveError
+        No convergence in :data:`MANY_BODY_MAX_ITERATIONS`.
+    """
+    from .linear_solvers import LinearSolveError, NotPositiveDefiniteError
+
+    tol = (1e-11 if rtol is None else max(rtol, 1e-14)) * share.norm(rhs, owned)
+    x = np.zeros_like(rhs)
+    r = rhs.copy()
+    z = precondition(r)
+    p = z.copy()
+    rz = share.dot(r, z, owned)
+    for it in range(MANY_BODY_MAX_ITERATIONS):
+        if share.norm(r, owned) <= tol:
+            stats["many_body_cg"] = stats.get("many_body_cg", 0) + it
+            return x
+        Ap = product(p)
+        curvature = share.dot(p, Ap, owned)
+        if not curvature > 0.0:
+            raise NotPositiveDefiniteError("many-body tangent: non-positive curvature")
+        alpha = rz / curvature
+        x += alpha * p
+        r_old_z = z
+        r -= alpha * Ap
+        z = precondition(r)
+        beta = share.dot(r, z - r_old_z, owned) / rz
+        rz = share.dot(r, z, owned)
+        p = z + beta * p
+    raise LinearSolveError(
+        f"many-body CG did not reach {tol:.3g} in {MANY_BODY_MAX_ITERATIONS} iterations"
+    )
+
+
+def flexible_gmres(
+    product: Callable[[Array], Array],
+    precondition: Callable[[Array], Array],
+    rhs: Array,
+    share: Share,
+    owned: BoolArray | None,
+    rtol: float = 1e-12,
+    restart: int = 50,
+    cycles: int = 20,
+) -> Array:
+    """Right-preconditioned restarted GMRES (flexible): the direct fallback with the term.
+
+    For a tangent of any sign (the last resort of the Newton solver): ``product``,
+    ``precondition`` (an LU of the pair tangent), ``rhs``, ``share`` and
+    ``owned`` as in :func:`flexible_cg`; the preconditioned directions
+    ``z_k`` carry their ghost values, so the solution does.  Stops when the
+    residual is ``rtol`` of ``|rhs|`` or after ``cycles`` restarts of
+    ``restart`` iterations, and returns the last iterate [f_local] either way
+    (the caller's line search judges it).
+    """
+    x = np.zeros_like(rhs)
+    tol = rtol * share.norm(rhs, owned)
+    for _ in range(cycles):
+        r = rhs - product(x) if x.any() else rhs.copy()
+        beta = share.norm(r, owned)
+        if not beta > tol:
+            return x
+        V, Z = [r / beta], []
+        H = np.zeros((restart + 1, restart))
+        k = 0
+        for k in range(restart):
+            Z.append(precondition(V[k]))
+            w = product(Z[k])
+            for m in range(k + 1):  # modified Gram-Schmidt
+                H[m, k] = share.dot(w, V[m], owned)
+                w = w - H[m, k] * V[m]
+            H[k + 1, k] = share.norm(w, owned)
+            e1 = np.zeros(k + 2)
+            e1[0] = beta
+            y = np.linalg.lstsq(H[: k + 2, : k + 1], e1, rcond=None)[0]
+            residual = float(np.linalg.norm(H[: k + 2, : k + 1] @ y - e1))
+            if residual <= tol or not H[k + 1, k] > 0.0:
+                break
+            V.append(w / H[k + 1, k])
+        x = x + np.column_stack(Z) @ y
+    return x
+
+
 class SerialSystem:
     """The tangent system of a one-process run (see the module contract).
 
@@ -130,6 +288,7 @@ class SerialSystem:
         pattern: TangentPattern | None = None,
     ) -> None:
         self.model = model
+        self._share = serial_share(model)
         self.pattern = TangentPattern(model) if pattern is None else pattern
         self.linear_solver = make_linear_solver(linear_solver)
         self._fallback = SuperLUSolver()
@@ -285,88 +444,46 @@ class SerialSystem:
         shifted.sort_indices()
         return shifted
 
-    def _many_body_operator(self, shift: float):
-        """Free-DOF product with the whole tangent: pair matrix plus the many-body part."""
-        from .assembly import many_body_product
-
-        A, resp, active = self._shifted(shift), self._resp, self._active_dofs
-        assert resp is not None
-        free, n_dofs = self.model.layout.free, self.model.n_dofs
-
-        def product(x: Array) -> Array:
-            full = np.zeros(n_dofs)
-            full[free] = x if active is None else np.where(active, x, 0.0)
-            extra = many_body_product(self.model, resp, full)[free]
-            if active is not None:
-                extra = np.where(active, extra, 0.0)
-            return A @ x + extra
-
-        return A, product
+    def _many_body_product(self, shift: float) -> tuple[sp.csc_matrix, Callable[[Array], Array]]:
+        """The (shifted) pair matrix and the product with the whole tangent."""
+        A = self._shifted(shift)
+        assert self._resp is not None
+        return A, many_body_operator(self.model, A, self._resp, self._active_dofs)
 
     def _solve_many_body(self, rhs: Array, rtol: float | None, shift: float) -> Array:
-        """Flexible CG on the whole tangent, preconditioned by the pair tangent's solver.
+        """:func:`flexible_cg` on the whole tangent, preconditioned by the pair tangent's solver.
 
-        The pair tangent is the whole one minus ``G^T D G`` (:mod:`pldem.many_body`),
-        a perturbation of relative size ``|kappa| / (dim^2 K_pair)``, so a few CG
-        iterations suffice; the preconditioner is the linear solver itself (its
-        kept factor), asked for a loose tolerance, hence the flexible
-        (Polak-Ribiere) form of CG.  A direction of non-positive curvature raises
-        :class:`~pldem.linear_solvers.NotPositiveDefiniteError`, as a failed
-        Cholesky would.
+        The preconditioner is the linear solver itself (its kept factor), asked
+        for :data:`MANY_BODY_PRECONDITIONER_RTOL`.
         """
-        from .linear_solvers import LinearSolveError, NotPositiveDefiniteError
+        A, product = self._many_body_product(shift)
+        modes = self.near_nullspace()
 
-        A, product = self._many_body_operator(shift)
-        tol = (1e-11 if rtol is None else max(rtol, 1e-14)) * float(np.linalg.norm(rhs))
-        x = np.zeros_like(rhs)
-        r = rhs.copy()
+        def precondition(r: Array) -> Array:
+            return self.linear_solver(A, r, modes, MANY_BODY_PRECONDITIONER_RTOL)
+
         before = self.linear_solver.stats.get("factorizations", 0)
         try:
-            z = self.linear_solver(A, r, self.near_nullspace(), 1e-4)
-            p = z.copy()
-            rz = float(r @ z)
-            for it in range(MANY_BODY_MAX_ITERATIONS):
-                if float(np.linalg.norm(r)) <= tol:
-                    self.linear_solver.stats["many_body_cg"] = (
-                        self.linear_solver.stats.get("many_body_cg", 0) + it
-                    )
-                    return x
-                Ap = product(p)
-                curvature = float(p @ Ap)
-                if not curvature > 0.0:
-                    raise NotPositiveDefiniteError("many-body tangent: non-positive curvature")
-                alpha = rz / curvature
-                x += alpha * p
-                r_old_z = z
-                r -= alpha * Ap
-                z = self.linear_solver(A, r, self.near_nullspace(), 1e-4)
-                beta = float(r @ (z - r_old_z)) / rz
-                rz = float(r @ z)
-                p = z + beta * p
+            return flexible_cg(
+                product, precondition, rhs, self._share, None, rtol, self.linear_solver.stats
+            )
         finally:
             self._solved(before)
-        raise LinearSolveError(
-            f"many-body CG did not reach {tol:.3g} in {MANY_BODY_MAX_ITERATIONS} iterations"
-        )
 
     def solve_direct(self, rhs: Array) -> Array:
         """SuperLU of the unshifted tangent (indefinite matrices too).
 
-        With the many-body term: GMRES on the whole tangent, SuperLU of the pair
-        part as its preconditioner.
+        With the many-body term: :func:`flexible_gmres` on the whole tangent,
+        SuperLU of the pair part as its preconditioner.
         """
         assert self._A is not None, "assemble() first"
         if self.model.volumetric is None:
             return self._fallback(self._A, rhs)
         import scipy.sparse.linalg as spla
 
-        A, product = self._many_body_operator(0.0)
+        A, product = self._many_body_product(0.0)
         lu = spla.splu(A.tocsc())
-        n = A.shape[0]
-        op = spla.LinearOperator((n, n), matvec=product, dtype=float)
-        pre = spla.LinearOperator((n, n), matvec=lu.solve, dtype=float)
-        x, _ = spla.gmres(op, rhs, M=pre, rtol=1e-12, atol=0.0, restart=50, maxiter=20)
-        return x
+        return flexible_gmres(product, lu.solve, rhs, self._share, None)
 
     def negative_pivots(self) -> int:
         """Negative eigenvalues of the last assembled tangent (LDL^T, Sylvester)."""

@@ -115,6 +115,24 @@ def build_volumetric(
     return VolumetricTerm(float(modulus), stiffness, W, share)
 
 
+def restrict_volumetric(
+    term: VolumetricTerm, particles: NDArray[np.int64], complete: NDArray[np.bool_]
+) -> VolumetricTerm:
+    """The term of a part of the body: the local particles ``particles`` [k] (global ids).
+
+    ``W_i``, the energy shares and the stiffness come from the whole body's
+    ``term`` (a local pair table misses bonds of its outer particles).
+    ``complete`` [k] marks the particles whose bonds are all local: the others
+    get zero stiffness, so their (incomplete) ``S_i`` puts no ``g_i`` on a bond
+    and no energy in a pair (``pldem.parallel.decomposition``: the second ghost
+    ring of a distributed run).
+    """
+    stiffness = np.where(complete, term.stiffness[particles], 0.0)
+    return VolumetricTerm(
+        term.modulus, stiffness, term.normaliser[particles], term.share[particles]
+    )
+
+
 def volumetric_response(
     term: VolumetricTerm,
     i: NDArray[np.int64],

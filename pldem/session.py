@@ -308,13 +308,6 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
     job, error = None, ""
     try:
         job = _prepare(args, writes=comm.rank == 0)
-        if job.setup.model.volumetric is not None:
-            raise CaseError(
-                "runs on one process only for now (the many-body term needs every bond of a "
-                "particle's neighbours on its rank); run without mpirun",
-                "potential.many_body",
-                True,
-            )
     except (CaseError, RunError) as exc:
         error = str(exc)
     errors = comm.gather(error)

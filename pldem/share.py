@@ -230,6 +230,15 @@ class Share:
         v = values if self.pair_owned is None else values[self.pair_owned]
         return self.comm.max(float(v.max()) if v.size else initial)
 
+    def pair_all(self, flags: BoolArray) -> bool:
+        """Whether ``flags`` [m_local] holds on every owned pair of every process.
+
+        Only owned pairs count: a distributed rank may hold pairs whose response
+        it does not know exactly (the second ghost ring of the many-body term).
+        """
+        own = flags if self.pair_owned is None else flags[self.pair_owned]
+        return self.comm.all(bool(np.all(own)))
+
     def any(self, flag: bool) -> bool:
         """Logical or over processes."""
         return not self.comm.all(not flag)

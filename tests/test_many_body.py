@@ -3,6 +3,7 @@ and the Poisson ratio it sets, measured in the bulk of a loaded block."""
 
 import numpy as np
 import pytest
+from _builders import tension_plate
 from _poisson_block import case_text, measure
 from _runs import coarse_case_text
 
@@ -16,6 +17,7 @@ from pldem.assembly import (
     pair_response,
 )
 from pldem.case import build_setup, parse_case
+from pldem.linear_system import SerialSystem
 
 CASES = [
     ("square", (4.0, 3.0), -2.0e4),
@@ -188,3 +190,27 @@ def test_irregular_sets_with_the_term_are_refused():
     text = text.replace('arrangement = "square"', 'arrangement = "poisson_disc"\nseed = 1')
     with pytest.raises(Exception, match="particles.arrangement"):
         parse_case(text)
+
+
+def test_direct_fallback_and_flexible_cg_solve_the_whole_tangent():
+    """``solve_direct`` (flexible GMRES preconditioned by SuperLU of the pair part) and
+    ``solve`` (flexible CG preconditioned by the pair solver) solve with the whole tangent,
+    pair blocks plus the many-body part, to 1e-10."""
+    plate, _, _ = tension_plate(width=6.0, height=8.0, rollers=False)
+    model = build_model(
+        plate.particles, plate.pairs, plate.law, plate.constraints, volumetric_modulus=-8.0e3
+    )
+    rng = np.random.default_rng(3)
+    u = 1e-5 * rng.standard_normal((model.particles.count, model.dim))
+    intact = model.pairs.bonded.copy()
+    resp = pair_response(model, u, intact, clip=False)
+    free = model.layout.free
+    system = SerialSystem(model, "splu")
+    system.begin(u, intact, np.ones(model.particles.count, dtype=bool))
+    system.assemble(resp, np.ones(free.size, dtype=bool))
+    rhs = rng.standard_normal(free.size)
+    for x in (system.solve_direct(rhs), system.solve(rhs)):
+        full = np.zeros(model.n_dofs)
+        full[free] = x
+        residual = apply_tangent(model, resp, full)[free] - rhs
+        assert np.linalg.norm(residual) <= 1e-10 * np.linalg.norm(rhs)

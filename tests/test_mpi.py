@@ -30,8 +30,15 @@ require_petsc(mpi=True)
 
 import meshio  # noqa: E402
 
-from pldem.assembly import TangentPattern, internal_force, pair_blocks, pair_response  # noqa: E402
+from pldem.assembly import (  # noqa: E402
+    TangentPattern,
+    apply_tangent,
+    internal_force,
+    pair_blocks,
+    pair_response,
+)
 from pldem.case import build_setup, parse_case  # noqa: E402
+from pldem.model import build_model  # noqa: E402
 from pldem.output import read_csv_columns, read_pvd  # noqa: E402
 from pldem.parallel.decomposition import decompose, petsc_numbering  # noqa: E402
 from pldem.parallel.partition import recursive_bisection  # noqa: E402
@@ -375,10 +382,74 @@ def test_decomposition_reproduces_the_global_force_and_tangent():
         start += k
 
 
-def test_many_body_term_is_refused_on_several_ranks_with_one_line(tmp_path):
-    """The many-body term runs on one process for now: a clear refusal, exit 2, nothing run."""
-    p = pldem_run(2, str(CASES / "cracked_plate_poisson.toml"), "-o", str(tmp_path / "out"))
-    assert p.returncode == 2, p.stdout + p.stderr
-    lines = [ln for ln in p.stderr.splitlines() if ln.startswith("pldem: error:")]
-    assert lines and "potential.many_body" in lines[0] and "one process" in lines[0]
-    assert "Traceback" not in p.stderr
+MANY_BODY_CASE = (
+    CASE.replace("tensile_strength = 5.0\n", "tensile_strength = 5.0\npoisson = 0.18\n", 1)
+    .replace("horizon = 5.0\n", "horizon = 5.0\nmany_body = true\n", 1)
+    .replace("y = 0.008", "y = 0.004", 1)
+    .replace("steps = 4", "steps = 2", 1)
+)
+"""The small plate with the many-body term of Eq. 8 (Poisson's ratio 0.18), to half the
+load: 14 bonds break in 13 removal rounds of the second step."""
+
+
+def test_many_body_term_gives_the_serial_answer(tmp_path):
+    """``potential.many_body = true`` on 2 ranks (a second ghost ring, flexible CG over the
+    ranks): the serial removal sequence and reactions.  Measured 2026-12-19: reactions
+    within 1.4e-13 of the serial ones (relative to the peak), energies within 1e-16, the
+    same 14 bonds in the same order, 9 of them joining the two ranks; about 15 s on 2
+    ranks against 3.5 s serially on the loaded 2-core machine."""
+    assert "many_body = true" in MANY_BODY_CASE and "poisson = 0.18" in MANY_BODY_CASE
+    case = tmp_path / "many_body.toml"
+    case.write_text(MANY_BODY_CASE)
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+    assert_same_history(tmp_path / "serial", tmp_path / "mpi")
+    a = read_csv_columns(tmp_path / "serial" / "history.csv")
+    b = read_csv_columns(tmp_path / "mpi" / "history.csv")
+    F = np.abs(a["reaction"]).max()
+    assert np.abs(b["reaction"] - a["reaction"]).max() <= 1e-11 * F  # measured 1.4e-13
+    rem = read_csv_columns(tmp_path / "mpi" / "removals.csv")
+    assert rem["bond"].size == 14
+    owner = owners(tmp_path / "mpi")
+    i, j = rem["i"].astype(int), rem["j"].astype(int)
+    assert np.count_nonzero(owner[i] != owner[j]) > 0, "no broken bond joins two ranks"
+
+
+def test_decomposition_reproduces_the_many_body_force_energy_and_product():
+    """Without MPI, the many-body term (Eq. 8) with broken bonds on 3 ranks: every rank's
+    owned force entries, the energies of its owned pairs and its tangent product at owned
+    DOFs equal the whole model's, because the rank holds a second ghost ring."""
+    crack = [np.array([[-1.0, 9.0], [5.0, 11.0]])]
+    plate, _, _ = tension_plate(width=14.0, height=20.0, cracks=crack, rollers=False)
+    model = build_model(
+        plate.particles, plate.pairs, plate.law, plate.constraints, volumetric_modulus=-8.0e3
+    )
+    rng = np.random.default_rng(2)
+    u = 1e-5 * rng.standard_normal((model.particles.count, model.dim))
+    intact = model.pairs.bonded & (rng.random(model.pairs.count) > 0.1)  # some broken
+    resp = pair_response(model, u, intact, clip=False)
+    f = internal_force(model, resp)
+    v = rng.standard_normal(model.n_dofs)
+    Av = apply_tangent(model, resp, v)
+    owner = recursive_bisection(model.particles.positions, 3)
+    energy = 0.0
+    for rank in range(3):
+        share = decompose(model, owner, rank, 3).share
+        loc = share.model
+        first_ring = np.unique(np.concatenate([model.pairs.i, model.pairs.j])[
+            np.concatenate([owner[model.pairs.j] == rank, owner[model.pairs.i] == rank])
+        ])  # fmt: skip
+        assert np.setdiff1d(first_ring, share.particles).size == 0
+        assert loc.particles.count > first_ring.size  # the second ring is there
+        lresp = pair_response(loc, share.local_particles(u), share.local_pairs(intact), False)
+        own = share.dof_owned
+        gd = (share.particles[:, None] * model.dim + np.arange(model.dim)).reshape(-1)
+        lf = internal_force(loc, lresp)
+        assert np.allclose(lf[own], f[gd[own]], rtol=1e-12, atol=1e-12 * np.abs(f).max())
+        lAv = apply_tangent(loc, lresp, v[gd])
+        assert np.allclose(lAv[own], Av[gd[own]], rtol=1e-10, atol=1e-10 * np.abs(Av).max())
+        po = share.pair_owned
+        assert np.allclose(lresp.K[po], resp.K[share.pairs[po]], rtol=1e-12, atol=1e-9)
+        energy += float(lresp.energy[po].sum())
+    assert energy == pytest.approx(float(resp.energy.sum()), rel=1e-12)

@@ -14,6 +14,16 @@ rank ``rank``'s :class:`Decomposition`:
   :class:`~pldem.model.Model` on which the kernels of :mod:`pldem.assembly` run
   unchanged, and the ownership masks: a pair is counted by the owner of its first
   particle, a DOF by the owner of its particle;
+* with the many-body term of Eq. 8 (:mod:`pldem.many_body`) a second ghost ring:
+  the force of a bond ``(i, j)`` needs ``g_j``, hence ``S_j``, a sum over *every*
+  bond of ``j``, and the tangent product at an owned row needs ``S``'s
+  derivative at the first ring too.  So the local pairs are every pair with an
+  end owned *or in the first ring*, their other ends are ghosts as well, and the
+  local term (:func:`~pldem.many_body.restrict_volumetric`) keeps ``W_i`` and the
+  energy shares of the whole body and gives the second ring zero stiffness (its
+  ``S_i`` is incomplete; no owned row needs its ``g_i``).  Forces, energies of
+  owned pairs and tangent products at owned DOFs are then those of the whole
+  model;
 * the PETSc numbering of the free DOFs: rank ``r`` owns the contiguous block of
   its owned particles' free DOFs; ``free_global`` [f_local] maps local free DOFs
   (owned first, then ghosts) to it.
@@ -28,6 +38,7 @@ from numpy.typing import NDArray
 
 from ..bonds import PairTable
 from ..constraints import DofLayout
+from ..many_body import restrict_volumetric
 from ..model import Model, PairConstants
 from ..particles import Particles
 from ..share import SERIAL, Comm, Share
@@ -75,7 +86,15 @@ def decompose(
     n, dim = model.particles.count, model.dim
     pi, pj = model.pairs.i, model.pairs.j
     mine = owner == rank
+    # complete: the particles all of whose pairs are local (the owned ones, and with the
+    # many-body term also the first ghost ring, so that its S_i is a sum over all its bonds)
+    complete = mine
     pairs = np.flatnonzero(mine[pi] | mine[pj])
+    if model.volumetric is not None:
+        complete = mine.copy()
+        complete[pi[pairs]] = True
+        complete[pj[pairs]] = True
+        pairs = np.flatnonzero(complete[pi] | complete[pj])
     owned = np.flatnonzero(mine)
     ends = np.concatenate([pi[pairs], pj[pairs]])
     ghosts = np.unique(ends[~mine[ends]])
@@ -94,8 +113,6 @@ def decompose(
         p.spacing,
         p.thickness,
     )
-    if model.volumetric is not None:
-        raise ValueError("the many-body term of Eq. 8 runs on one process only")
     tab = model.pairs
     lt = PairTable(
         to_local[pi[pairs]],
@@ -116,7 +133,10 @@ def decompose(
     lfi = np.full(gdofs.size, -1, dtype=np.int64)
     lfi[lfree] = np.arange(lfree.size)
     layout = DofLayout(lpres, value[gdofs[lpres]], lfree, lfi)
-    local = Model(lp, lt, model.law, (), lc, layout, model.contact)
+    volumetric = None
+    if model.volumetric is not None:
+        volumetric = restrict_volumetric(model.volumetric, particles, complete[particles])
+    local = Model(lp, lt, model.law, (), lc, layout, model.contact, volumetric)
 
     index, counts = petsc_numbering(model, owner)
     dof_owned = np.zeros(gdofs.size, dtype=bool)

@@ -27,14 +27,22 @@ run holds only the state.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from ..assembly import PairResponse, TangentPattern
 from ..linear_solvers import rigid_body_modes
-from ..linear_system import shift_scale
+from ..linear_system import (
+    MANY_BODY_PRECONDITIONER_RTOL,
+    flexible_cg,
+    flexible_gmres,
+    many_body_operator,
+    shift_scale,
+)
 from ..petsc_solver import PetscSolver, has_mumps, import_petsc
 from .comm import MPIComm
 from .decomposition import Decomposition
@@ -103,6 +111,9 @@ class DistributedSystem:
         self.linear_solver.near_nullspace(self.A, modes)
         self._fallback: PetscSolver | None = None
         self._values: Array | None = None
+        self._data: Array | None = None
+        self._resp: PairResponse | None = None
+        self._active: NDArray[np.bool_] | None = None
         self._scale: Array | None = None
         self._shifted = False
 
@@ -133,6 +144,7 @@ class DistributedSystem:
         self.A.setValuesCSR(self._indptr, self._cols, data[: self._nnz][self._perm])
         self.A.assemble()
         self._shifted = bool(shift)
+        self._data = data
 
     def assemble(self, resp: PairResponse, active: NDArray[np.bool_]) -> None:
         """Assemble the local tangent of ``resp`` and set the owned rows."""
@@ -140,6 +152,7 @@ class DistributedSystem:
             self._values = np.empty(self.pattern.nnz)
         self.pattern.assemble_response(resp, active, self._values)
         self._scale = None
+        self._resp, self._active = resp, active
         self._set(0.0)
 
     def _solve(self, rhs: Array, solver: PetscSolver, rtol: float | None) -> Array:
@@ -155,15 +168,62 @@ class DistributedSystem:
         """Solve with the (shifted) tangent; returns every local free DOF [f_local]."""
         if shift or self._shifted:
             self._set(shift)
+        if self.dec.share.model.volumetric is not None:
+            return self._solve_many_body(rhs, rtol)
         return self._solve(rhs, self.linear_solver, rtol)
 
+    def _product(self) -> Callable[[Array], Array]:
+        """Product with the whole tangent (the set pair matrix plus the many-body term).
+
+        The local CSC matrix of the set values: its rows of owned DOFs are
+        complete, and so is the many-body part there, given the ghost values of
+        the argument (the second ghost ring, :mod:`pldem.parallel.decomposition`).
+        """
+        assert self._data is not None and self._resp is not None, "assemble() first"
+        pat = self.pattern
+        A = sp.csc_matrix((self._data, pat.indices, pat.indptr), shape=(pat.n, pat.n))
+        return many_body_operator(self.dec.share.model, A, self._resp, self._active)
+
+    def _solve_many_body(self, rhs: Array, rtol: float | None) -> Array:
+        """:func:`~pldem.linear_system.flexible_cg` over the ranks.
+
+        The PETSc solver of the pair tangent is the preconditioner; its solutions
+        carry the ghost values the product needs.
+        """
+        share = self.dec.share
+
+        def precondition(r: Array) -> Array:
+            return self._solve(r, self.linear_solver, MANY_BODY_PRECONDITIONER_RTOL)
+
+        return flexible_cg(
+            self._product(),
+            precondition,
+            rhs,
+            share,
+            share.free_owned,
+            rtol,
+            self.linear_solver.stats,
+        )
+
     def solve_direct(self, rhs: Array) -> Array:
-        """MUMPS LU of the unshifted tangent (the counterpart of the serial SuperLU)."""
+        """MUMPS LU of the unshifted tangent (the counterpart of the serial SuperLU).
+
+        With the many-body term: :func:`~pldem.linear_system.flexible_gmres` on the
+        whole tangent, that LU of the pair part as its preconditioner.
+        """
         if self._shifted:
             self._set(0.0)
         if self._fallback is None:
             self._fallback = PetscSolver("preonly", "lu", comm=self.comm.petsc)
-        return self._solve(rhs, self._fallback, None)
+        fallback = self._fallback
+        if self.dec.share.model.volumetric is None:
+            return self._solve(rhs, fallback, None)
+
+        def precondition(r: Array) -> Array:
+            return self._solve(r, fallback, None)
+
+        share = self.dec.share
+        return flexible_gmres(self._product(), precondition, rhs, share, share.free_owned)
 
     def negative_pivots(self) -> int:
         """Not counted in distributed runs (-1)."""
