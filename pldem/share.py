@@ -9,6 +9,8 @@ against a :class:`Share`:
   assembles: its particles ``[n_local]`` (the ones it owns first, then ghosts: the
   other ends of pairs that touch an owned particle), every pair with an owned end
   ``[m_local]``, and the local DOF layout (free DOFs ``[f_local]``, owned first);
+  with the many-body term also a second ghost ring, whose pairs' responses are
+  not exact: per-pair reductions read owned pairs only (``pair_owned``);
 * ``reference``: the whole model, replicated on every process (positions, pair
   table, constants): bond states, fragments and removals are global and use it;
 * the numbering: ``particles`` [n_local] and ``pairs`` [m_local] are the global ids
