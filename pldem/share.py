@@ -9,6 +9,8 @@ against a :class:`Share`:
   assembles: its particles ``[n_local]`` (the ones it owns first, then ghosts: the
   other ends of pairs that touch an owned particle), every pair with an owned end
   ``[m_local]``, and the local DOF layout (free DOFs ``[f_local]``, owned first);
+  with the many-body term also a second ghost ring, whose pairs' responses are
+  not exact: per-pair reductions read owned pairs only (``pair_owned``);
 * ``reference``: the whole model, replicated on every process (positions, pair
   table, constants): bond states, fragments and removals are global and use it;
 * the numbering: ``particles`` [n_local] and ``pairs`` [m_local] are the global ids
@@ -229,6 +231,15 @@ class Share:
         """Global maximum of a per-pair quantity over owned pairs (``initial`` if none)."""
         v = values if self.pair_owned is None else values[self.pair_owned]
         return self.comm.max(float(v.max()) if v.size else initial)
+
+    def pair_all(self, flags: BoolArray) -> bool:
+        """Whether ``flags`` [m_local] holds on every owned pair of every process.
+
+        Only owned pairs count: a distributed rank may hold pairs whose response
+        it does not know exactly (the second ghost ring of the many-body term).
+        """
+        own = flags if self.pair_owned is None else flags[self.pair_owned]
+        return self.comm.all(bool(np.all(own)))
 
     def any(self, flag: bool) -> bool:
         """Logical or over processes."""
