@@ -9,7 +9,8 @@ over a square box holding about ``--count`` particles (spacing 1 mm):
 
 * generating the particles (:func:`pldem.particles.irregular_box`: the seeded
   positions and the polydisperse radii) and finding their pairs within the
-  horizon (:func:`pldem.bonds.find_pairs`), with the resident-memory growth;
+  horizon (:func:`pldem.bonds.find_pairs`), each set in a fresh process, with
+  the growth of its peak resident memory;
 * the calibration by homogenisation (:func:`pldem.homogenisation.calibrate_irregular`)
   with the pairs alone and with the many-body term fitted to ``--poisson``; it runs on
   six periodic samples of 32 spacings a side whatever the body's size, so its cost
@@ -23,8 +24,10 @@ machine are noisy, so read the ratios of one run.
 from __future__ import annotations
 
 import argparse
+import multiprocessing
 import resource
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -41,7 +44,11 @@ def rss_mb() -> float:
 
 
 def body(arrangement: str, count: float) -> dict:
-    """Generate the set and its pairs; times (s), counts and memory growth (MB)."""
+    """Generate the set and its pairs; times (s), counts and peak-memory growth (MB).
+
+    Run in a fresh process (:func:`main`), so that the peak resident memory is this
+    body's alone.
+    """
     side = float(np.sqrt(count / DENSITY[arrangement]))
     before = rss_mb()
     t0 = time.perf_counter()
@@ -75,8 +82,10 @@ def main(argv: list[str] | None = None) -> int:
     print(f"## An irregular body of about {args.count:.3g} particles (2D, spacing 1 mm)\n")
     print("| set | particles | pairs | generate (s) | pairs (s) | us / particle | memory (MB) |")
     print("|---|---|---|---|---|---|---|")
+    spawn = multiprocessing.get_context("spawn")
     for arrangement in DENSITY:
-        b = body(arrangement, args.count)
+        with ProcessPoolExecutor(max_workers=1, mp_context=spawn) as pool:
+            b = pool.submit(body, arrangement, args.count).result()
         per = 1e6 * (b["generate"] + b["pairs_time"]) / b["particles"]
         print(
             f"| {arrangement} | {b['particles']} | {b['pairs']} | {b['generate']:.2f} | "

@@ -228,7 +228,7 @@ def flexible_gmres(
     owned: BoolArray | None,
     rtol: float = 1e-12,
     restart: int = 50,
-    cycles: int = 20,
+    cycles: int = 2,
 ) -> Array:
     """Right-preconditioned restarted GMRES (flexible): the direct fallback with the term.
 
@@ -238,7 +238,11 @@ def flexible_gmres(
     ``z_k`` carry their ghost values, so the solution does.  Stops when the
     residual is ``rtol`` of ``|rhs|`` or after ``cycles`` restarts of
     ``restart`` iterations, and returns the last iterate [f_local] either way
-    (the caller's line search judges it).
+    (the caller's line search judges it).  The pair part's LU leaves a
+    perturbation of relative size ``|kappa| / (dim^2 C11)`` (section 10 of
+    docs/model.md), so a solve that converges does so in tens of iterations;
+    past 100 the pair tangent is near singular and more iterations (20 cycles
+    once) only made a failed Newton step cost minutes.
     """
     x = np.zeros_like(rhs)
     tol = rtol * share.norm(rhs, owned)

@@ -8,7 +8,7 @@ both tips have grown at least 10 spacings.  The crack direction is the principal
 direction of the midpoints of the bonds broken beyond the pre-crack tips, within 10
 spacings of them.
 
-Measured (this code, spacing 1 mm, perturbed_square disorder 0.3):
+Measured (this code, spacing 1 mm, perturbed_square disorder 0.3, poisson_disc):
 
 =====================  ========  ========  =============================
 particles              tip +     tip -     both tips (whole new crack)
@@ -17,11 +17,18 @@ square lattice         26.4      26.4      28.0
 perturbed, seed 1      26.5      30.1      29.4
 perturbed, seed 2      37.3      46.1      37.4
 perturbed, seed 3      17.3      41.7      31.0
+Poisson disc, seed 1   27.9      21.5      27.1
+Poisson disc, seed 2   25.9      23.9      27.2
+Poisson disc, seed 3   27.1      47.1      30.3
 =====================  ========  ========  =============================
 
-The issue's target (each seed within 5 degrees of 30) is NOT reached: the square lattice
-turns its crack towards the lattice axis x by about 3.6 degrees per tip (a systematic,
-symmetric bias), while on the perturbed lattice the crack wanders by up to 16 degrees
+On the Poisson-disc set (no lattice behind it) the whole new crack keeps its direction
+within 5 degrees on each of three seeds (27.1, 27.2, 30.3), the issue's target; per tip it
+does not (21.5 to 27.9 degrees, and 47.1 at one tip of seed 3, which kinks).
+
+On the perturbed square lattice the target (each seed within 5 degrees of 30) is NOT
+reached.  The square lattice turns its crack towards the lattice axis x by about 3.6
+degrees per tip (a systematic, symmetric bias), while on the perturbed lattice the crack wanders by up to 16 degrees
 at one tip and 7.4 degrees over the whole crack (seed 2), at random in sign.  Averaged
 over the three seeds the whole-crack direction is 32.6 degrees: no systematic bias, but
 a scatter larger than the target.  The bounds below are what was measured, with margin.
@@ -55,7 +62,9 @@ NORMAL = np.array([-TANGENT[1], TANGENT[0]])
 
 def case_text(arrangement: str, seed: int) -> str:
     a, b = CENTRE - HALF * TANGENT, CENTRE + HALF * TANGENT
-    irregular = f"seed = {seed}\ndisorder = 0.3\n" if arrangement != "square" else ""
+    irregular = {"square": "", "poisson_disc": f"seed = {seed}\n"}.get(
+        arrangement, f"seed = {seed}\ndisorder = 0.3\n"
+    )
     # The supports only make the case valid (and set the calibration axis, y); the
     # model is rebuilt below with the remote-tension boundary band.
     return f"""
@@ -149,10 +158,12 @@ def crack_angles(arrangement: str, seed: int) -> dict[str, float]:
 
 @pytest.fixture(scope="module")
 def angles():
-    """Crack directions of the square lattice and of three perturbed_square seeds."""
-    result = {"square": crack_angles("square", 0)}
+    """Crack directions of the square lattice, three perturbed_square and three
+    poisson_disc seeds (keys ``seed`` and ``("poisson_disc", seed)``)."""
+    result: dict = {"square": crack_angles("square", 0)}
     for seed in SEEDS:
         result[seed] = crack_angles("perturbed_square", seed)
+        result["poisson_disc", seed] = crack_angles("poisson_disc", seed)
     print({k: {n: round(a, 2) for n, a in v.items()} for k, v in result.items()})
     return result
 
@@ -178,3 +189,12 @@ def test_perturbed_lattice_has_no_systematic_bias(angles):
         assert abs(angles[s]["both"] - ANGLE) < 10.0  # measured at most 7.4 (seed 2)
         for name in ("tip+", "tip-"):
             assert abs(angles[s][name] - ANGLE) < 20.0  # measured at most 16.1 (seed 2)
+
+
+@pytest.mark.slow
+def test_poisson_disc_keeps_the_crack_direction_on_every_seed(angles):
+    """The issue's target, over the whole new crack: within 5 degrees of 30 on each of three
+    seeds of the Poisson-disc set (measured 27.1, 27.2, 30.3).  Per tip it is not reached
+    (measured 21.5 to 47.1: one tip of seed 3 kinks)."""
+    for s in SEEDS:
+        assert abs(angles["poisson_disc", s]["both"] - ANGLE) < 5.0, s
