@@ -28,8 +28,9 @@ does not (21.5 to 27.9 degrees, and 47.1 at one tip of seed 3, which kinks).
 
 On the perturbed square lattice the target (each seed within 5 degrees of 30) is NOT
 reached.  The square lattice turns its crack towards the lattice axis x by about 3.6
-degrees per tip (a systematic, symmetric bias), while on the perturbed lattice the crack wanders by up to 16 degrees
-at one tip and 7.4 degrees over the whole crack (seed 2), at random in sign.  Averaged
+degrees per tip (a systematic, symmetric bias), while on the perturbed lattice the crack
+wanders by up to 16 degrees at one tip and 7.4 degrees over the whole crack (seed 2), at
+random in sign.  Averaged
 over the three seeds the whole-crack direction is 32.6 degrees: no systematic bias, but
 a scatter larger than the target.  The bounds below are what was measured, with margin.
 """
