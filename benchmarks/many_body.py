@@ -27,34 +27,19 @@ import time
 from pathlib import Path
 
 import numpy as np
-import scipy.sparse as sp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _plates import cracked_plate, plate_spacing_for  # noqa: E402
 
-from pldem.assembly import TangentPattern, internal_force, pair_response  # noqa: E402
+from pldem.assembly import (  # noqa: E402
+    TangentPattern,
+    internal_force,
+    many_body_matrix,
+    pair_response,
+)
 from pldem.linear_system import SerialSystem  # noqa: E402
 from pldem.loading import FractureOptions, LoadHistoryRunner  # noqa: E402
-
-
-def g_matrix(model, resp) -> sp.csr_matrix:
-    """``G`` [n, f]: rows ``dS_i/du`` on the free DOFs (pldem.many_body)."""
-    n, dim = model.particles.count, model.dim
-    i, j = model.pairs.i, model.pairs.j
-    w = resp.volumetric_weight
-    rows, cols, vals = [], [], []
-    for end, sign in ((j, 1.0), (i, -1.0)):
-        for d in range(dim):
-            for node in (i, j):  # S_i and S_j both depend on the bond's elongation
-                rows.append(node)
-                cols.append(end * dim + d)
-                vals.append(sign * w * resp.p[:, d])
-    G = sp.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(n, n * dim),
-    )
-    return G[:, model.layout.free]
 
 
 def first_break(model, probe: float = 1e-3) -> float:
@@ -95,9 +80,7 @@ def solve_compare(model, state) -> dict:
     resp = pair_response(model, state.u, state.intact)
     pat = TangentPattern(model)
     A_pair = pat.assemble_response(resp)
-    stiff = model.volumetric.stiffness
-    G = g_matrix(model, resp)
-    A_full = (A_pair + G.T @ sp.diags(stiff) @ G).tocsc()
+    A_full = (A_pair + many_body_matrix(model, resp)).tocsc()
     A_full.sort_indices()
     rhs = -internal_force(model, resp)[model.layout.free]
     rhs = rhs + 1e-3 * np.linalg.norm(rhs) * np.random.default_rng(0).normal(size=rhs.size)

@@ -255,6 +255,22 @@ def many_body_product(model: Model, resp: PairResponse, v: Array) -> Array:
     )
 
 
+def many_body_matrix(model: Model, resp: PairResponse) -> sp.csc_matrix:
+    """The many-body part of the tangent assembled on the free DOFs, ``G^T D G`` [f, f].
+
+    What :func:`many_body_product` applies matrix-free.  It couples the neighbours
+    of a neighbour (about 3x the entries of the pair pattern), so the linear
+    systems do not assemble it; ``benchmarks/many_body.py`` measures that
+    alternative with it.
+    """
+    assert model.volumetric is not None and resp.volumetric_weight is not None
+    pairs, free = model.pairs, model.layout.free
+    G = mb.dilatation_jacobian(
+        model.particles.count, pairs.i, pairs.j, resp.volumetric_weight, resp.p
+    )[:, free]
+    return (G.T @ sp.diags(model.volumetric.stiffness) @ G).tocsc()
+
+
 class TangentPattern:
     """Cached CSC pattern and scatter map of the free-free tangent block.
 

@@ -478,7 +478,8 @@ class SerialSystem:
         """SuperLU of the unshifted tangent (indefinite matrices too).
 
         With the many-body term: :func:`flexible_gmres` on the whole tangent,
-        SuperLU of the pair part as its preconditioner.
+        SuperLU of the pair part as its preconditioner (as on a distributed
+        rank, with the rank's pair solver).
         """
         assert self._A is not None, "assemble() first"
         if self.model.volumetric is None:

@@ -55,6 +55,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
@@ -187,6 +188,27 @@ def volumetric_product(
     for d in range(dim):  # dim <= 3 passes, each vectorised over pairs
         out[:, d] = np.bincount(j, fp[:, d], n) - np.bincount(i, fp[:, d], n)
     return out.ravel()
+
+
+def dilatation_jacobian(
+    n: int, i: NDArray[np.int64], j: NDArray[np.int64], weight: Array, p: Array
+) -> sp.csr_matrix:
+    """``G = dS/du`` [n, n * dim] as a sparse matrix: rows ``weight_b p_b^T (e_j - e_i)``.
+
+    The matrix behind :func:`volumetric_product` (``G^T diag(stiffness) G``),
+    for the assembled tangent of the direct fallback; ``weight`` [m] (mm) are
+    ``L K / K0`` (zero on broken and contact-only pairs).
+    """
+    dim = p.shape[1]
+    wp = weight[:, None] * p  # [m, dim]: dS_i/du_j = +wp, dS_i/du_i = -wp (and S_j alike)
+    rows = np.concatenate([np.repeat(i, 2 * dim), np.repeat(j, 2 * dim)])
+    cols_b = np.concatenate(
+        [j[:, None] * dim + np.arange(dim), i[:, None] * dim + np.arange(dim)], 1
+    )
+    vals_b = np.concatenate([wp, -wp], axis=1)
+    cols = np.concatenate([cols_b.ravel(), cols_b.ravel()])
+    vals = np.concatenate([vals_b.ravel(), vals_b.ravel()])
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n * dim))
 
 
 def lame_increment(modulus: float, dim: int) -> float:

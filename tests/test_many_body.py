@@ -12,6 +12,7 @@ from pldem.assembly import (
     TangentPattern,
     apply_tangent,
     internal_force,
+    many_body_matrix,
     many_body_product,
     pair_blocks,
     pair_response,
@@ -73,6 +74,8 @@ def test_tangent_matches_finite_differences(arrangement, upper, kappa):
     np.testing.assert_allclose(A, A.T, atol=1e-10 * np.abs(A).max())
     v = np.random.default_rng(1).normal(size=n)  # the matrix-free product is the same operator
     np.testing.assert_allclose(apply_tangent(model, resp, v), A @ v, rtol=1e-9, atol=1e-9)
+    assembled = TangentPattern(model).assemble(pair_blocks(resp)) + many_body_matrix(model, resp)
+    np.testing.assert_allclose(assembled.toarray(), A, rtol=1e-12, atol=1e-9 * np.abs(A).max())
 
 
 @pytest.mark.parametrize("arrangement, upper, kappa", CASES)
