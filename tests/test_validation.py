@@ -7,6 +7,7 @@ tabulated ones (the comparison with the measurements, including what misses its 
 is in docs/validation.md).
 """
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -167,3 +168,44 @@ def test_l_panel_elastic_stiffness_matches_plane_stress_fe():
                                     (460.0, 480.0))  # fmt: skip
     assert lattice == pytest.approx(fe, rel=0.04)
     assert 6.4e4 < lattice < 6.9e4 and 6.4e4 < fe < 6.9e4
+
+
+def _seeds_script():
+    import importlib.util
+
+    path = Path(__file__).parent.parent / "scripts" / "l_panel_seeds.py"
+    spec = importlib.util.spec_from_file_location("l_panel_seeds", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclass looks its module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_l_panel_irregular_case_builds_with_the_many_body_term():
+    """The shipped brittle case: many-body term on, nu = 0.18, regions select particles."""
+    setup = build_setup(load_case(CASES / "winkler_l_panel_irregular.toml"))
+    assert setup.model.volumetric is not None
+    assert setup.calibration.poisson_ratio == pytest.approx(0.18, abs=1e-3)
+    sets = {s.name: s.indices.size for s in setup.model.constraints}
+    # 26 columns x 3 rows below y = 25; under the plate two rows, the face row half empty
+    assert sets["base"] > 60 and 4 <= sets["load"] <= 6
+
+
+@pytest.mark.slow
+def test_l_panel_irregular_coarse_crack_path():
+    """Brittle L-panel, nu = 0.18, perturbed square set (seed 1) at 10 mm: the crack
+    starts at the re-entrant corner and crosses the leg to the left edge (docs/validation.md,
+    "L-panel with Poisson's ratio 0.18 on irregular sets").  About 2.5 CPU minutes."""
+    script = _seeds_script()
+    text = script.case_text(seed=1, spacing=10, steps=50, displacement=0.5)
+    r = script.run_seed(text, seed=1, stop_below=0.03)
+    assert not r.stopped, r.stopped
+    mid = r.midpoints
+    # the first bond to break is at the corner (250, 250): within two spacings
+    assert np.hypot(*(mid[0] - np.array([250.0, 250.0]))) < 20.0
+    # the crack crosses the leg: broken bonds within 30 mm of the left edge, above the
+    # clamped base and near the corner's level (the measured crack curves slightly up)
+    left = mid[mid[:, 0] < 30.0]
+    assert left.size and np.all((200.0 < left[:, 1]) & (left[:, 1] < 360.0))
+    peak, _ = r.peak()
+    assert r.reaction[-1] < 0.1 * peak  # the leg is cut: the load has gone
