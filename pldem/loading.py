@@ -113,7 +113,8 @@ class StepRecord:
     set along its loading component; ``reactions`` holds every set's reaction
     vector.  ``reaction_before_fracture`` is the reaction of the converged
     state of this step *before* its bond removals (the load that broke them;
-    the peak load is the maximum of this column).  ``opening`` is the
+    its largest-magnitude entry is the *peak before fracture rounds*, while the
+    peak load is that of ``reaction``: docs/output.md).  ``opening`` is the
     controlled opening (mm) under opening control, 0 otherwise (no NaN is ever
     written).  Energies in N mm.
     """

@@ -45,6 +45,7 @@ OUTPUTS = (
     "run.log",
     "history.csv",
     "removals.csv",
+    "history.json",
     "force_displacement.png",
     "result.pvd",
     "checkpoint.npz",

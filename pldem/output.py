@@ -8,6 +8,7 @@ The output directory of ``pldem run`` holds (see ``docs/output.md``)::
     run.log                 log of the run (case, solver, every step, stop reason)
     history.csv             one row per converged state, step 0 (undeformed) first
     removals.csv            one row per removed bond
+    history.json            unit and meaning of every column of the two CSV files
     force_displacement.png  reaction against displacement of the loaded set
     result.pvd              ParaView collection, timestep = load factor
     vtu/step_NNNNN.vtu      particles (vertex cells) and intact bonds (line cells)
@@ -26,6 +27,7 @@ from __future__ import annotations
 import contextlib
 import csv
 import io
+import json
 import logging
 import math
 import os
@@ -62,6 +64,136 @@ HISTORY_LEAD = (
 
 REMOVAL_COLUMNS = ("step", "bond", "i", "j", "load_factor", "stretch_ratio")
 VTU_DIR = "vtu"
+COLUMNS_NAME = "history.json"
+"""The sidecar of ``history.csv`` and ``removals.csv``: the unit and meaning of every column."""
+
+
+# The unit and meaning of every column, one row a column: ``name | unit | meaning`` (a row
+# may go on over indented lines).  The unit is a dimension ("length", "force", "energy")
+# filled from the case's [units], or a fixed text ("-" for ratios and counts).
+def _meanings(table: str) -> dict[str, tuple[str, str]]:
+    rows: list[str] = []
+    for line in table.strip().splitlines():
+        if line.startswith("        ") and rows:
+            rows[-1] += " " + line.strip()
+        else:
+            rows.append(line.strip())
+    cells = [[c.strip() for c in row.split("|", 2)] for row in rows]
+    return {name: (unit, text) for name, unit, text in cells}
+
+
+_HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
+    """
+    step | - | converged state number; 0 is the undeformed start state
+    load_factor | - | load parameter: prescribed displacements are load_factor times the values
+        of the supports (under opening control: the fraction of the final opening)
+    displacement | length | prescribed displacement of the loaded set along its loading
+        component (load_factor times its value)
+    reaction | force | reaction of the loaded set along its loading component, at equilibrium
+        after the step's fracture rounds: the force the support exerts on the body, positive
+        along +axis (a set pushed towards -axis, as a beam pressed down, has negative values);
+        the peak load is the entry of largest magnitude
+    newton_iterations | - | Newton iterations of the step, over all its solves
+    broken_bonds | - | bonds broken so far (cumulative; pairs never bonded, as across a
+        pre-crack, not counted)
+    energy | energy | stored energy of the converged state: the sum of pair energies from the
+        stress-free state
+    fracture_rounds | - | bond-removal and re-equilibration rounds of the step (0 when no bond
+        broke)
+    broken_now | - | bonds broken in this step
+    external_work | energy | work of the prescribed displacements so far (trapezoidal rule,
+        cumulative)
+    dissipated | energy | energy taken by fracture so far: stored energy of removed bonds and
+        the damage of softening bonds (cumulative)
+    released | energy | energy lost at fixed load when bonds break, the kinetic energy a dynamic
+        run would radiate (cumulative); external_work = energy + dissipated + released
+    cutbacks | - | halvings of the load increment needed to reach the step
+    free_fragments | - | pieces broken free of the supports (frozen)
+    reaction_before_fracture | force | reaction of the loaded set at the step's converged state
+        before its bond removals (the load that broke them); its largest-magnitude entry is the
+        peak before fracture rounds
+    linear_iterations | - | iterations of the linear solver in the step (CG; 0 if direct)
+    not_positive_definite | - | tangent matrices of the step that did not factorise
+    negative_pivots | - | largest number of negative eigenvalues of a tangent in the step (with
+        solver.newton.inertia; 0 otherwise)
+    opening | length | controlled opening under opening control; 0 otherwise
+    """
+)
+"""Unit and meaning of the ``history.csv`` columns (docs/output.md)."""
+_REACTION_OF_SET = (
+    "force",
+    "reaction of support set {set} along {axis}: the force the support exerts on the body "
+    "(the sum over the set), positive along +{axis}",
+)
+_REMOVAL_MEANINGS: dict[str, tuple[str, str]] = _meanings(
+    """
+    step | - | step (history.csv) in which the bond was removed
+    bond | - | 0-based index of the pair in the model's pair list (pldem.model.Model.pairs, the
+        same for every run of the case); not the index of a VTU line cell
+    i | - | 0-based index of the first particle: the point index in the VTU files
+    j | - | 0-based index of the second particle: the point index in the VTU files
+    load_factor | - | load factor at the removal
+    stretch_ratio | - | s / s_d of the bond when removed (1 = peak force)
+    """
+)
+"""Unit and meaning of the ``removals.csv`` columns."""
+REMOVALS_INDEXING = (
+    "bond, i and j are 0-based: bond indexes the model's pair list (Model.pairs), i and j the "
+    "particles (the point order of the VTU files, the order of pldem.particles)"
+)
+UNDOCUMENTED = "(undocumented)"
+
+
+def _unit(kind: str, units: Mapping[str, str]) -> str:
+    length, force = units.get("length", "mm"), units.get("force", "N")
+    return {"length": length, "force": force, "energy": f"{force} {length}"}.get(kind, kind)
+
+
+def column_meaning(name: str, units: Mapping[str, str]) -> dict[str, str]:
+    """``{"unit": ..., "meaning": ...}`` of a ``history.csv`` column (units from ``[units]``)."""
+    kind, text = _HISTORY_MEANINGS.get(name, ("", UNDOCUMENTED))
+    if name not in _HISTORY_MEANINGS and name.startswith("reaction_"):
+        support, _, axis = name[len("reaction_") :].rpartition("_")
+        if support and axis in ("x", "y", "z"):
+            kind, text = _REACTION_OF_SET
+            text = text.format(set=support, axis=axis)
+    return {"unit": _unit(kind, units), "meaning": text}
+
+
+def columns_text(history_columns: Sequence[str], units: Mapping[str, str]) -> str:
+    """JSON text of :data:`COLUMNS_NAME`: unit and meaning of every column of both CSVs."""
+    u = {"length": "mm", "force": "N", "stress": "MPa", **dict(units)}
+    removals = {c: {"unit": _unit(k, u), "meaning": t} for c, (k, t) in _REMOVAL_MEANINGS.items()}
+    data = {
+        "description": "units and meanings of the columns of history.csv and removals.csv "
+        "(docs/output.md); units as in the case's [units]",
+        "units": u,
+        "history.csv": {
+            "rows": "one per converged state, step 0 (the undeformed state) first",
+            "columns": {c: column_meaning(c, u) for c in history_columns},
+        },
+        "removals.csv": {
+            "rows": "one per removed bond, in the order of removal",
+            "indexing": REMOVALS_INDEXING,
+            "columns": removals,
+        },
+    }
+    return json.dumps(data, indent=2) + "\n"
+
+
+def peak_index(values: ArrayLike) -> int:
+    """Index of the peak of a non-empty load column: its entry of largest magnitude."""
+    return int(np.argmax(np.abs(np.asarray(values, dtype=float))))
+
+
+def peak_load(values: ArrayLike) -> float:
+    """The peak of a load column: its entry of largest magnitude, with its sign (0 if empty).
+
+    Applied to ``reaction`` this is *the* peak load of a run (summary, ``run.log``,
+    plot); applied to ``reaction_before_fracture``, the peak before fracture rounds.
+    """
+    F = np.asarray(values, dtype=float)
+    return float(F[peak_index(F)]) if F.size else 0.0
 
 
 # -- atomic writes --------------------------------------------------------------
@@ -453,9 +585,9 @@ def plot_force_displacement(
     ref_peak = None
     if reference is not None:
         rd, rF = (np.asarray(a, dtype=float) for a in reference)
-        kr = int(np.argmax(np.abs(rF)))
+        kr = peak_index(rF)
         ref_peak = rF[kr]
-        if F.size and np.sign(F[int(np.argmax(np.abs(F)))]) * np.sign(ref_peak) < 0:
+        if F.size and np.sign(peak_load(F)) * np.sign(ref_peak) < 0:
             d, F = -d, -F
         ax.plot(rd, rF, "-", lw=2.0, color="0.35", label=reference_label)
         ax.plot(rd[kr], ref_peak, "^", color="0.35", ms=7)
@@ -468,7 +600,7 @@ def plot_force_displacement(
         )
     ax.plot(d, F, "-o", ms=2.5, lw=1.2, color="tab:blue", label="pldem")
     if F.size:
-        k = int(np.argmax(np.abs(F)))  # largest load in magnitude (pushed beams: negative)
+        k = peak_index(F)  # the peak load (docs/output.md): pushed beams have negative loads
         ax.plot(d[k], F[k], "v", color="tab:red", ms=7)
         ratio = f" ({F[k] / ref_peak:.3g} x {reference_label})" if ref_peak else ""
         ax.annotate(

@@ -61,13 +61,17 @@ from .outdir import (
     write_manifest,
 )
 from .output import (
+    COLUMNS_NAME,
     VTU_DIR,
     AtomicLogHandler,
     BackgroundWriter,
     PvdEntry,
     atomic_write,
     check_finite_row,
+    columns_text,
+    history_columns,
     history_text,
+    peak_load,
     plot_force_displacement,
     pvd_text,
     removals_text,
@@ -434,6 +438,8 @@ class RunSession:
         self.resume_point: ResumePoint | None = None
         self._saved_point: ResumePoint | None = None
         self._last_flush = 0.0
+        self._columns_written = ""
+        self.case_units: dict[str, str] = dict(job.case.data.get("units", {}))
         self.t0 = time.perf_counter()
         self._step_started = self.t0
 
@@ -505,6 +511,10 @@ class RunSession:
             return
         self.writer.wait()  # the PVD and the checkpoint list only VTUs already on disk
         atomic_write(self.out / "history.csv", history_text(self.rows))
+        columns = columns_text(history_columns(self.rows[0] if self.rows else {}), self.case_units)
+        if columns != self._columns_written:  # the sidecar changes only with the columns
+            atomic_write(self.out / COLUMNS_NAME, columns)
+            self._columns_written = columns
         # removals of converged steps only: a step cut short by an interrupt has appended some
         atomic_write(
             self.out / "removals.csv", removals_text(self.runner.removals[: self.n_removals])
@@ -830,13 +840,15 @@ class RunSession:
 
     # -- summaries ------------------------------------------------------------
     def stats(self) -> tuple[float, float, int, int]:
-        """Peak reaction (N), final reaction (N), broken bonds and steps of the history."""
-        F = np.array([float(r["reaction"]) for r in self.rows])
+        """Peak reaction (N), final reaction (N), broken bonds and steps of the history.
+
+        The peak is :func:`~pldem.output.peak_load` of ``reaction`` (largest in magnitude:
+        beams are pushed, with negative reactions), the definition of docs/output.md.
+        """
+        F = [float(r["reaction"]) for r in self.rows]
         broken = int(self.rows[-1]["broken_bonds"]) if self.rows else 0
         steps = int(self.rows[-1]["step"]) if self.rows else 0
-        # the peak is the largest load in magnitude: beams are pushed (negative reactions)
-        peak = float(F[np.argmax(np.abs(F))]) if F.size else 0.0
-        return (peak, float(F[-1]) if F.size else 0.0, broken, steps)
+        return (peak_load(F), F[-1] if F else 0.0, broken, steps)
 
     def summary_line(self) -> str:
         """The one line printed at the end of a finished run."""
@@ -849,14 +861,17 @@ class RunSession:
     def log_summary(self, status: str) -> None:
         """Log how the run ended."""
         peak, final, broken, steps = self.stats()
+        before = peak_load([float(r.get("reaction_before_fracture", 0.0)) for r in self.rows])
         log.info(
             "%s after step %d (%.1f s wall): peak reaction %.6g N, final reaction %.6g N, "
-            "%d broken bonds, %d Newton iterations in this session",
+            "peak before fracture rounds %.6g N, %d broken bonds, "
+            "%d Newton iterations in this session",
             status,
             steps,
             time.perf_counter() - self.t0,
             peak,
             final,
+            before,
             broken,
             self.runner.equilibrium.total_iterations,
         )

@@ -40,6 +40,7 @@ from ..calibration import (
 from ..homogenisation import CALIBRATION_SEEDS, calibrate_irregular, default_cells
 from ..pair_laws import SOFTENING_SHAPES, peak_ratio, work_ratio
 from ..particles import ARRANGEMENTS, IRREGULAR, MAX_DISORDER, is_irregular
+from . import DefaultsHelpFormatter
 
 if TYPE_CHECKING:
     from ..calibration import Calibration
@@ -74,6 +75,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="pldem calibrate",
         description="Calibrate the Lennard-Jones-like pair law of a lattice from E and "
         "f_t or G_c, and report what the lattice then implies.",
+        formatter_class=DefaultsHelpFormatter,
     )
     p.add_argument("--E", type=float, required=True, help="Young's modulus (MPa)")
     p.add_argument("--ft", type=float, help="tensile strength (MPa)")
@@ -291,8 +293,9 @@ def _compute_irregular(
 
 def _print_table(rows: list[tuple[str, str, str]]) -> None:
     try:
-        from rich.console import Console
         from rich.table import Table
+
+        from ._console import PipeConsole
     except ImportError:  # rich is a dependency, but keep the command usable without it
         width = max(len(r[0]) for r in rows)
         for q, v, u in rows:
@@ -304,7 +307,7 @@ def _print_table(rows: list[tuple[str, str, str]]) -> None:
     table.add_column("unit")
     for r in rows:
         table.add_row(*r)
-    Console(width=100).print(table)
+    PipeConsole(width=100).print(table)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -32,6 +32,7 @@ from ..memory import (
     model_memory,
 )
 from ..pair_laws import peak_ratio, work_ratio
+from ._console import PipeConsole
 
 
 class _UsageError(Exception):
@@ -275,7 +276,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         case = load_case(args.case) if args.case else default_case()
         setup = build_setup(case)
-        describe(case, setup, Console(highlight=False, soft_wrap=False))
+        describe(case, setup, PipeConsole(highlight=False, soft_wrap=False))
+    except BrokenPipeError:
+        raise  # stdout closed by its reader: pldem.cli.main ends quietly
     except CaseError as exc:
         print(f"pldem: error: {exc}", file=sys.stderr)
         return 2

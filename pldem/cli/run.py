@@ -44,10 +44,12 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="pldem run",
         description="Run a case: solve its load history and write the output directory "
-        "(case.toml, run.log, history.csv, removals.csv, force_displacement.png, "
+        "(case.toml, run.log, history.csv, removals.csv, history.json, force_displacement.png, "
         "result.pvd, vtu/, checkpoint.npz).",
     )
-    p.add_argument("case", nargs="?", help="case file (TOML); default: the embedded paper case")
+    p.add_argument(
+        "case", nargs="?", metavar="CASE", help="case file (TOML); default: the embedded paper case"
+    )
     p.add_argument("-o", "--output", metavar="DIR", help="output directory (default: from case)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
