@@ -179,9 +179,14 @@ def pair_response(
     weight = None
     if model.volumetric is not None:  # Eq. 8: extra tension along the intact bonds
         pairs, law = model.pairs, model.law
-        F_pair = np.where(intact, F, 0.0)
-        K_pair = np.where(intact, pl.lj_stiffness(s, c.R, law.K0, law.n), 0.0)
-        dK = np.where(intact, pl.lj_stiffness_derivative(s, c.R, law.K0, law.n), 0.0)
+        F_pair, K_pair, dK = mb.measured_force(
+            e,
+            law.K0,
+            np.where(intact, F, 0.0),
+            np.where(intact, pl.lj_stiffness(s, c.R, law.K0, law.n), 0.0),
+            np.where(intact, pl.lj_stiffness_derivative(s, c.R, law.K0, law.n), 0.0),
+        )
+        F_pair, K_pair = np.where(intact, F_pair, 0.0), np.where(intact, K_pair, 0.0)
         F_mb, K_mb, energy_mb, weight = mb.volumetric_response(
             model.volumetric, pairs.i, pairs.j, pairs.length, law.K0, F_pair, K_pair, dK
         )

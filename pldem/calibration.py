@@ -167,10 +167,14 @@ def _virial_stress(
         F, _, _ = cohesive_response(R + L * stretch, R, K0, n, softening, tail, None, L * stretch)
     sig = np.einsum("b,b,bi,bj->ij", F, L, p, p) / (2.0 * volume)
     if volumetric:  # n = sum L F / (K0 W), dn/deps = sum L^2 K p p / (K0 W)
+        from .many_body import measured_force
+
         W = float(np.sum(L**2))
-        n_i = float(L @ F) / (K0 * W)
-        K = lj_stiffness(R + L * stretch, R, K0, n)
-        sig = sig + volumetric * n_i * np.einsum("b,bi,bj->ij", L**2 * K, p, p) / W
+        e = L * stretch
+        zero = np.zeros_like(e)
+        Fm, Km, _ = measured_force(e, K0, F, lj_stiffness(R + e, R, K0, n), zero)
+        n_i = float(L @ Fm) / (K0 * W)
+        sig = sig + volumetric * n_i * np.einsum("b,bi,bj->ij", L**2 * Km, p, p) / W
     return sig, stretch
 
 

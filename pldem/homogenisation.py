@@ -56,7 +56,13 @@ from .calibration import (
     peak_calibration,
 )
 from .linear_solvers import cholmod_available
-from .many_body import VolumetricTerm, build_volumetric, volumetric_modulus, volumetric_response
+from .many_body import (
+    VolumetricTerm,
+    build_volumetric,
+    measured_force,
+    volumetric_modulus,
+    volumetric_response,
+)
 from .pair_laws import lj_force, lj_stiffness, lj_stiffness_derivative, peak_ratio
 from .particles import (
     MAX_DISORDER,
@@ -393,7 +399,8 @@ def uniaxial_strength(
             if term is None:
                 return F, K, None
             dK = lj_stiffness_derivative(R + delta, R, K0, n)
-        F_mb, K_mb, _, weight = volumetric_response(term, sample.i, sample.j, L, K0, F, K, dK)
+        Fm, Km, dKm = measured_force(delta, K0, F, K, dK)
+        F_mb, K_mb, _, weight = volumetric_response(term, sample.i, sample.j, L, K0, Fm, Km, dKm)
         return F + F_mb, K + K_mb, weight
 
     def residual(t: float, z: Array) -> Array:

@@ -138,6 +138,26 @@ def restrict_volumetric(
     )
 
 
+def measured_force(
+    elongation: Array, K0: float, F: Array, K: Array, dK: Array
+) -> tuple[Array, Array, Array]:
+    """The bond force the term measures ``S_i`` by, with its first two derivatives [m].
+
+    In tension the bond's own force ``F`` (so that the term follows the pair law
+    to its peak); in compression the linear ``K0 * elongation`` (mm, N/mm): the
+    pair law stiffens there without bound (Eq. 11), and a term measured by it
+    grew as ``K^2`` against the pairs' ``K``, which made the tangent of a
+    negative ``kappa`` indefinite where a broken plate's pieces press on each
+    other.  Both branches agree to first order at rest (``K(L) = K0``).
+    """
+    tension = elongation >= 0.0
+    return (
+        np.where(tension, F, K0 * elongation),
+        np.where(tension, K, K0),
+        np.where(tension, dK, 0.0),
+    )
+
+
 def volumetric_response(
     term: VolumetricTerm,
     i: NDArray[np.int64],

@@ -219,3 +219,39 @@ def test_direct_fallback_and_flexible_cg_solve_the_whole_tangent():
         full[free] = x
         residual = apply_tangent(model, resp, full)[free] - rhs
         assert np.linalg.norm(residual) <= 1e-10 * np.linalg.norm(rhs)
+
+
+def test_compressed_bonds_keep_the_tangent_positive_definite():
+    """A negative kappa (nu = 0, the most negative) on a block squeezed uniformly until
+    its nearest bonds shorten by 0.4 R (their stiffness 42 K0) stays stable: the term
+    measures compressed bonds linearly (many_body.measured_force), so it cannot outgrow
+    the pairs, which stiffen without bound (Eq. 11).  Measured by the bond force, as in
+    tension, its K^2 growth made this tangent indefinite (fourth eigenvalue -3.2e7 N/mm,
+    against +1.0e5 now)."""
+    from pldem.calibration import calibrate
+    from pldem.many_body import measured_force
+    from pldem.pair_laws import peak_ratio
+
+    cal = calibrate(2.0e4, 5.0, "square", 1.0, poisson_ratio=0.0)
+    particles = lattice_box("square", (0.0, 0.0), (6.0, 6.0), 1.0)
+    law = LennardJonesLaw(K0=cal.K0, n=2.0, critical_strain=cal.critical_strain)
+    pairs = find_pairs(particles, 5.0)
+    model = build_model(particles, pairs, law, [], volumetric_modulus=cal.volumetric_modulus)
+    shortening = 0.4 * cal.critical_strain / (peak_ratio(2.0) - 1.0)  # 0.4 R / L
+    u = -shortening * (particles.positions - particles.positions.mean(axis=0))
+    resp = pair_response(model, u, pairs.bonded, clip=False)
+    A = (
+        TangentPattern(model).assemble(pair_blocks(resp)) + many_body_matrix(model, resp)
+    ).toarray()
+    eig = np.linalg.eigvalsh(0.5 * (A + A.T))
+    # three rigid modes: two translations (zero) and the rotation, whose curvature under
+    # a uniform pre-stress is -sigma-like and tiny (-42 N/mm against 1.4e6)
+    assert abs(eig[0]) < 1e-4 * eig.max()
+    assert eig[3] > 0.05 * eig.max()
+    # the rule itself: compressed bonds are measured linearly, stretched ones by their force
+    e = np.array([-0.2, 0.0, 0.1])
+    F, K, dK = measured_force(e, 10.0, np.array([-9.0, 0.0, 0.8]), np.array([30.0, 10.0, 7.0]),
+                              np.array([1.0, 2.0, 3.0]))  # fmt: skip
+    np.testing.assert_array_equal(F, [-2.0, 0.0, 0.8])
+    np.testing.assert_array_equal(K, [10.0, 10.0, 7.0])
+    np.testing.assert_array_equal(dK, [0.0, 2.0, 3.0])
