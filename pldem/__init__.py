@@ -9,6 +9,11 @@ The pipeline is visible and each step is one module::
     model = build_model(particles, pairs, law, constraints)         # pldem.model
     runner = LoadHistoryRunner(model, np.linspace(0, 1, 101)[1:])   # pldem.loading
     history = runner.run()
+
+A case file goes the same way in two calls (``pldem.case``)::
+
+    case = load_case("cases/cracked_plate.toml", {"material.E": 3e4})  # path, TOML text or dict
+    history = build_setup(case).make_runner().run()
 """
 
 from importlib import import_module
@@ -30,6 +35,10 @@ _EXPORTS = {
     "EquilibriumSolver": "equilibrium",
     "NewtonOptions": "equilibrium",
     "OpeningControl": "equilibrium",
+    "Case": "case",
+    "build_setup": "case",
+    "load_case": "case",
+    "parse_case": "case",
     "make_linear_solver": "linear_solvers",
     "FractureOptions": "loading",
     "LoadHistoryRunner": "loading",
@@ -54,6 +63,7 @@ if TYPE_CHECKING:  # pragma: no cover
         fracture_properties,
         lattice_elasticity,
     )
+    from .case import Case, build_setup, load_case, parse_case
     from .constraints import DirichletSet
     from .equilibrium import EquilibriumSolver, NewtonOptions, OpeningControl
     from .linear_solvers import make_linear_solver
@@ -81,6 +91,10 @@ __version__ = "0.1.0"
 
 __all__ = [
     "Calibration",
+    "Case",
+    "build_setup",
+    "load_case",
+    "parse_case",
     "OpeningControl",
     "calibrate_fracture_energy",
     "calibrate_softening",

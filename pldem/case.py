@@ -2,11 +2,13 @@
 
 Contract
 --------
-* :func:`parse_case` (text) and :func:`load_case` (path) return a frozen
+* :func:`parse_case` (text) and :func:`load_case` (path, text or dict) return a frozen
   :class:`Case`: the validated data with defaults filled in (``Case.data``,
-  plain TOML types), the original text and typed sections.  Parsing validates
-  and builds nothing: everything that can be checked without the mesh or the
-  particles is checked here, before any work.
+  plain TOML types), the original text and typed sections.  Parsing
+  validates and builds nothing: everything that can be checked without the
+  mesh or the particles is checked here, before any work.  Both take
+  overrides (``{"material.E": 3e4}``, :mod:`pldem.overrides`) applied to the
+  raw document before validation; ``Case.text`` is then the effective case.
 * :func:`build_setup` turns a :class:`Case` into a :class:`Setup` (model,
   calibration, load factors, solver and option objects).  Building happens
   here, once: the mesh file is read and the body's particles and pairs made
@@ -33,6 +35,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -94,6 +97,13 @@ from .mesh_particles import (
     read_mesh,
 )
 from .model import Model, build_model
+from .overrides import (
+    Override,
+    apply_overrides,
+    effective_text,
+    override_items,
+    toml_document,
+)
 from .pair_laws import LennardJonesLaw
 from .particles import (
     Particles,
@@ -126,6 +136,7 @@ __all__ = [
     "default_case_text",
     "load_case",
     "parse_case",
+    "read_case",
 ]
 
 Array = NDArray[np.float64]
@@ -313,6 +324,9 @@ class Case:
     title : str
     material, particles, geometry, potential, supports, loading, fracture, solver, output
         Typed sections.
+    overrides : tuple of (str, value)
+        The overrides applied to the source (``pldem run --set``), in order;
+        ``text`` is then the effective case.
     """
 
     data: dict
@@ -328,6 +342,7 @@ class Case:
     fracture: FractureOptions
     solver: Solver
     output: OutputOptions
+    overrides: tuple[Override, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -398,8 +413,12 @@ def _stem(source: str) -> str:
     return Path(source).stem or "case"
 
 
-def parse_case(text: str, source: str = "<case>") -> Case:
-    """Parse and validate case text.
+def parse_case(
+    text: str,
+    source: str = "<case>",
+    overrides: Mapping[str, Any] | Iterable[Override] | None = None,
+) -> Case:
+    """Parse and validate case text, with optional overrides.
 
     Parameters
     ----------
@@ -407,11 +426,17 @@ def parse_case(text: str, source: str = "<case>") -> Case:
         TOML text.
     source : str
         Name used in error messages and for the default output directory.
+    overrides : mapping or iterable of (key, value), optional
+        Values set in the raw document before validation, by dotted key
+        (``{"material.E": 3e4, "supports[1].displacement.y": 0.2}``,
+        :func:`pldem.overrides.apply_overrides`).  With overrides,
+        ``Case.text`` is the effective case (:func:`pldem.overrides.effective_text`).
 
     Raises
     ------
     CaseError
-        For a TOML syntax error (with its line and column) or invalid content.
+        For a TOML syntax error (with its line and column), an override that
+        cannot be placed, or invalid content.
     """
     if not isinstance(text, str):
         raise CaseError(f"case text must be a string, got {type(text).__name__}", source=source)
@@ -419,31 +444,85 @@ def parse_case(text: str, source: str = "<case>") -> Case:
         document = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise CaseError(f"TOML syntax error: {exc}", source=source) from None
+    items = override_items(overrides)
+    if items:
+        document = apply_overrides(document, items)
     try:
         data = validate(document)
         if "directory" not in data["output"]:
             data["output"]["directory"] = f"out/{_stem(source)}"
-        return _sections(data, text, source)
+        if items:
+            text = effective_text(document, source, items)
+        case = _sections(data, text, source)
     except CaseError as exc:
         raise exc.with_source(source) from None
+    return replace(case, overrides=items) if items else case
 
 
-def load_case(path: str | os.PathLike) -> Case:
-    """Read and validate the case file ``path``.
+def _is_case_text(source: str) -> bool:
+    """Whether the string ``source`` of :func:`load_case` is TOML text rather than a path."""
+    if "\n" in source:
+        return True
+    return "=" in source and not Path(source).is_file()
+
+
+def load_case(
+    source: str | os.PathLike | Mapping[str, Any],
+    overrides: Mapping[str, Any] | Iterable[Override] | None = None,
+) -> Case:
+    """Read and validate a case from a file, a TOML string or a dict, with optional overrides.
+
+    Parameters
+    ----------
+    source : path, str or dict
+        A case file (``str`` or path-like); TOML text (a ``str`` with a line
+        break, or with ``=`` that names no file); or the parsed TOML document
+        (a ``dict`` of plain TOML types, not changed).
+    overrides : mapping or iterable of (key, value), optional
+        Values set by dotted key before validation, as ``pldem run --set``
+        does (``{"material.E": 3e4, "loading.steps": 200}``).
+
+    Returns
+    -------
+    Case
+        The validated case, as :func:`parse_case` returns it.  ``Case.text`` is
+        the file's text, or with overrides (or from a dict) the effective case
+        as TOML.
 
     Raises
     ------
     CaseError
-        When the file is missing or unreadable, or its content is invalid.
+        When the file is missing or unreadable, an override cannot be placed,
+        or the content is invalid (one line naming the key and value).
+
+    Examples
+    --------
+    >>> from pldem import load_case
+    >>> case = load_case("cases/cracked_plate.toml", {"material.E": 3e4})  # doctest: +SKIP
+    >>> case.material.E  # doctest: +SKIP
+    30000.0
+    >>> same = load_case(case.text)  # the effective case as TOML text  # doctest: +SKIP
+    >>> same.data == case.data  # doctest: +SKIP
+    True
     """
-    p = Path(path)
+    if isinstance(source, Mapping):
+        try:
+            text = toml_document(dict(source))
+        except TypeError as exc:
+            raise CaseError(
+                f"the case dict is not a TOML document ({exc})", source="<dict>"
+            ) from None
+        return parse_case(text, "<dict>", overrides)
+    if isinstance(source, str) and _is_case_text(source):
+        return parse_case(source, "<case>", overrides)
+    p = Path(source)
     try:
         # regular files of at most 10 MiB only: a FIFO would block, /dev/zero never end
         text = read_text(p, MAX_CASE_BYTES)
     except UnusableFileError as exc:
         reason = "case file not found" if exc.missing else f"case file {exc.reason}"
         raise CaseError(reason, source=str(p)) from None
-    return parse_case(text, str(p))
+    return parse_case(text, str(p), overrides)
 
 
 def default_case_text() -> str:
@@ -454,6 +533,13 @@ def default_case_text() -> str:
 def default_case() -> Case:
     """The embedded default case, parsed."""
     return parse_case(default_case_text(), DEFAULT_CASE)
+
+
+def read_case(path: str | None, overrides: Iterable[Override] = ()) -> Case:
+    """The case file ``path`` (``None``: the embedded default case) with ``overrides`` applied."""
+    if path is None:
+        return parse_case(default_case_text(), DEFAULT_CASE, overrides)
+    return load_case(path, overrides)
 
 
 def _point(p: list[float]) -> tuple[float, ...]:

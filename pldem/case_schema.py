@@ -46,6 +46,7 @@ from .geometry import polygon_plane
 from .linear_solvers import SOLVERS
 from .loading import FractureOptions, SteppingOptions
 from .options import Options, option
+from .overrides import toml_value
 from .specs import (
     ABSENT,
     REQUIRED,
@@ -1095,21 +1096,10 @@ def iter_keys(table: Table = SCHEMA, prefix: str = "") -> Iterator[tuple[str, Ke
 # -- documentation ---------------------------------------------------------------
 def toml_text(value: Any) -> str:
     """A default value as TOML text (``1e-8``, ``"auto"``, ``[]``, ``-inf``)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return re.sub(r"e([+-])0*(\d)", lambda m: f"e{m[1].replace('+', '')}{m[2]}", repr(value))
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list):
-        return "[" + ", ".join(toml_text(v) for v in value) + "]"
-    if isinstance(value, dict):
-        if not value:
-            return "{}"
-        return "{ " + ", ".join(f"{k} = {toml_text(v)}" for k, v in value.items()) + " }"
-    return str(value)
+    try:
+        return toml_value(value)
+    except TypeError:
+        return str(value)
 
 
 def _cell(text: str) -> str:

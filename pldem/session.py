@@ -28,12 +28,17 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10 needs the tomli backport
+    import tomli as tomllib
 
 from . import __version__
 from .case_schema import printable
@@ -79,6 +84,7 @@ from .output import (
     vtu_name,
     write_vtu,
 )
+from .overrides import Override, apply_overrides, override_text, parse_overrides
 from .progress import RunProgress
 from .share import SERIAL, Comm
 from .state import State
@@ -132,12 +138,25 @@ class Job:
             self.lock.release()
 
 
-def _read_case(path: str | None):
-    from .case import default_case_text, load_case, parse_case
+def _same_effective(case: Case, saved_text: str) -> bool:
+    """Whether the overridden ``case`` is the document of ``saved_text`` (comments aside)."""
+    if not case.overrides:
+        return False
+    try:
+        return tomllib.loads(case.text) == tomllib.loads(saved_text)
+    except tomllib.TOMLDecodeError:
+        return False
 
-    if path is None:
-        return parse_case(default_case_text(), "cracked_plate.toml")
-    return load_case(path)
+
+def _check_resumed_overrides(saved: Path, text: str, overrides: Sequence[Override]) -> None:
+    """Refuse overrides that would change the case of the run being resumed (no CASE given)."""
+    document = tomllib.loads(text)
+    for key, value in overrides:
+        if apply_overrides(document, [(key, value)]) != document:
+            raise RunError(
+                f"{override_text([(key, value)])} differs from {saved}; "
+                "resume uses the case it started with"
+            )
 
 
 def _make_directory(outdir: Path) -> bool:
@@ -234,8 +253,14 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
         if exc.missing:
             raise RunError(f"nothing to resume: {saved} not found") from None
         raise RunError(f"cannot resume: {saved} {exc.reason}") from None
-    if args.case is not None and case.text != text:
-        raise RunError(f"{args.case} differs from {saved}; resume uses the case it started with")
+    overrides = parse_overrides(getattr(args, "set", None))
+    if args.case is not None and case.text != text and not _same_effective(case, text):
+        with_sets = f" with {override_text(overrides)}" if overrides else ""
+        raise RunError(
+            f"{args.case}{with_sets} differs from {saved}; resume uses the case it started with"
+        )
+    if args.case is None and overrides:
+        _check_resumed_overrides(saved, text, overrides)
     case = parse_case(text, str(saved))
     setup = build_setup(case)
     notes: tuple[str, ...] = ()
@@ -262,15 +287,17 @@ def _prepare(args: argparse.Namespace, writes: bool) -> Job:
     inspected, so two runs never share it; on any failure the lock is released
     and nothing is left behind.
     """
-    from .case import build_setup
+    from .case import build_setup, read_case
 
-    case = _read_case(args.case)
+    overrides = parse_overrides(getattr(args, "set", None))
+    # resuming without CASE: the overrides are checked against the saved case instead
+    case = read_case(args.case, () if args.resume and args.case is None else overrides)
     if args.output is not None and not str(args.output).strip():
         raise RunError(
             f"-o/--output is empty ({args.output!r}); give a directory, or leave -o out "
             "to use the case's output.directory"
         )
-    outdir = Path(args.output or case.output.directory)
+    outdir = Path(args.output or str(case.output.directory))  # a parsed case always has one
     if args.resume:
         if not outdir.is_dir():
             raise RunError(f"nothing to resume: {outdir / 'case.toml'} not found")

@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import copy
-import json
-import math
-import re
 import sys
 from typing import Any
 
@@ -16,6 +13,7 @@ from hypothesis import strategies as st
 
 from pldem.case import CaseError, build_setup, parse_case
 from pldem.case_schema import printable
+from pldem.overrides import toml_key, toml_value
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -91,34 +89,6 @@ every = 2
 """
 )
 BASE = tomllib.loads(BASE_TEXT)
-
-_BARE = re.compile(r"^[A-Za-z0-9_-]+$")
-
-
-def toml_key(key: str) -> str:
-    """A TOML key: bare when possible, else a quoted basic string."""
-    return key if _BARE.match(key) else json.dumps(key)
-
-
-def toml_value(value: Any) -> str:
-    """Inline TOML for a value (tables as inline tables, so any nesting round-trips)."""
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        if math.isnan(value):
-            return "nan"
-        if math.isinf(value):
-            return "inf" if value > 0 else "-inf"
-        return repr(value)
-    if isinstance(value, str):
-        return json.dumps(value, ensure_ascii=False)  # JSON escapes are valid TOML escapes
-    if isinstance(value, list):
-        return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    if isinstance(value, dict):
-        return "{" + ", ".join(f"{toml_key(k)} = {toml_value(v)}" for k, v in value.items()) + "}"
-    raise TypeError(type(value))
 
 
 def dumps(document: dict) -> str:

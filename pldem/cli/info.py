@@ -21,7 +21,7 @@ from rich.table import Table
 
 from ..bonds import CutCause
 from ..calibration import fracture_properties
-from ..case import Case, CaseError, Setup, build_setup, default_case, load_case
+from ..case import Case, CaseError, Setup, build_setup, read_case
 from ..homogenisation import CALIBRATION_SEEDS, default_cells
 from ..memory import (
     BYTES_PER_ENTRY,
@@ -31,6 +31,7 @@ from ..memory import (
     format_bytes,
     model_memory,
 )
+from ..overrides import add_set_option, parse_overrides
 from ..pair_laws import peak_ratio, work_ratio
 from ._console import PipeConsole
 
@@ -52,6 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "case", nargs="?", metavar="CASE", help="case file (.toml); default: the paper's plate"
     )
+    add_set_option(p)
     return p
 
 
@@ -274,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help
         return int(exc.code or 0)
     try:
-        case = load_case(args.case) if args.case else default_case()
+        case = read_case(args.case, parse_overrides(args.set))
         setup = build_setup(case)
         describe(case, setup, PipeConsole(highlight=False, soft_wrap=False))
     except BrokenPipeError:

@@ -1,10 +1,12 @@
-"""``pldem run [CASE] [-o DIR] [--resume] [--force] [--quiet]``: run a case.
+"""``pldem run [CASE] [-o DIR] [--set KEY=VALUE ...] [--resume] [--force] [--quiet]``: run a case.
 
 Contract
 --------
 1. Validation first: the case is read and the model built
    (:func:`pldem.case.load_case`, :func:`pldem.case.build_setup`) before the
-   output directory is touched.  A bad case, an existing output directory
+   output directory is touched.  ``--set KEY=VALUE`` (repeatable) overrides a
+   key of the case before validation (:mod:`pldem.overrides`); the output's
+   ``case.toml`` is then the effective case.  A bad case, an existing output directory
    (without ``--force``/``--resume``) or one that cannot be written gives one
    ``pldem: error:`` line on stderr and exit code 2, and nothing is written.
 2. The load history runs with a progress display on stderr and a ``run.log``;
@@ -26,6 +28,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
+from ..overrides import add_set_option
 from ..session import (
     EXIT_INTERRUPTED,
     EXIT_USAGE,
@@ -56,6 +59,7 @@ def build_parser() -> argparse.ArgumentParser:
     g.add_argument(
         "--force", action="store_true", help="wipe an existing output directory and restart"
     )
+    add_set_option(p)
     p.add_argument("-q", "--quiet", action="store_true", help="no progress display")
     p.add_argument(
         "--partition",
