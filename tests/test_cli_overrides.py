@@ -1,7 +1,8 @@
-"""Case overrides: `pldem run/info --set KEY=VALUE`, the recorded effective case, `load_case`."""
+"""Case overrides: `pldem run/info --set KEY=VALUE`, the effective case, `load_case`, `sweep`."""
 
 from __future__ import annotations
 
+import csv
 import sys
 from pathlib import Path
 
@@ -12,6 +13,8 @@ import pldem
 from pldem.case import CaseError
 from pldem.cli import info as info_cli
 from pldem.cli import run as run_cli
+from pldem.cli import sweep as sweep_cli
+from pldem.cli.sweep import grid, split_values
 from pldem.output import read_csv_columns
 from pldem.overrides import apply_overrides, parse_assignment, toml_document
 
@@ -202,3 +205,48 @@ def test_resume_checks_the_overrides(tmp_path, capsys):
     h = (out / "history.csv").read_bytes()
     assert h == (reference / "history.csv").read_bytes()
     assert _run(["-o", str(out), "--resume", *sets]) == 0  # finished: nothing to do
+
+
+def test_split_values_keeps_nested_commas():
+    assert split_values("2e4, 3e4") == ["2e4", "3e4"]
+    assert split_values('[1, 2],{ y = 1, x = 2 },"a,b"') == ["[1, 2]", "{ y = 1, x = 2 }", '"a,b"']
+    assert grid(["a=1,2", "b=x"]) == [["a=1", "b=x"], ["a=2", "b=x"]]
+
+
+def test_sweep_runs_the_grid_and_tabulates_it(tmp_path, capsys):
+    root = tmp_path / "study"
+    sets = ["--set", "material.E=2e4,4e4", "--set", "material.tensile_strength=5,10"]
+    args = [str(UNIAXIAL), *sets, "--set", "loading.steps=1", "-o", str(root), "-q"]
+    assert sweep_cli.main(args) == 0
+    with open(root / "sweep.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [r["run"] for r in rows] == ["run000", "run001", "run002", "run003"]
+    assert [(r["material.E"], r["material.tensile_strength"]) for r in rows] == [
+        ("20000.0", "5"),
+        ("20000.0", "10"),
+        ("40000.0", "5"),
+        ("40000.0", "10"),
+    ]
+    assert all(r["status"] == "finished" and r["exit_code"] == "0" for r in rows)
+    for r in rows:
+        out = root / r["run"]
+        h = read_csv_columns(out / "history.csv")
+        assert float(r["peak_reaction"]) == h["reaction"][1]  # one step: the peak
+        assert float(r["peak_displacement"]) == h["displacement"][1]
+        assert int(r["broken_bonds"]) == 0
+        doc = tomllib.loads((out / "case.toml").read_text())
+        assert doc["material"]["E"] == float(r["material.E"])
+    # E and strength doubled together: the linear reaction doubles
+    assert float(rows[3]["peak_reaction"]) == pytest.approx(2 * float(rows[0]["peak_reaction"]))
+    capsys.readouterr()
+    assert sweep_cli.main(args) == 2  # the study exists: refused without --force
+    assert "--force" in capsys.readouterr().err
+
+
+def test_sweep_validates_the_grid_before_running(tmp_path, capsys):
+    root = tmp_path / "study"
+    args = [str(UNIAXIAL), "--set", "material.E=2e4,-1", "-o", str(root), "-q"]
+    assert sweep_cli.main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "material.E = -1" in err[0]
+    assert not root.exists()
