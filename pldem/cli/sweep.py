@@ -14,8 +14,8 @@ Contract
 3. ``DIR/sweep.csv`` has one row per run, rewritten after each: ``run``, the
    override values (one column per key), ``status`` (``finished``,
    ``stopped``, ``error``, ``output error``, ``interrupted``), ``exit_code``,
-   ``peak_reaction`` (the reaction largest in magnitude, sign kept, as in the
-   run's summary), ``peak_displacement`` (the displacement there) and
+   ``peak_reaction`` (the peak load, :func:`pldem.output.peak_load` of
+   ``reaction``, as in the run's summary), ``peak_displacement`` (the displacement there) and
    ``broken_bonds`` (at the end).
 4. Exit codes: 0 every run finished; 1 some run did not (the others still
    ran); 2 usage or case error, or an output directory that exists (without
@@ -98,9 +98,7 @@ def grid(settings: Sequence[str]) -> list[list[str]]:
 
 def _summary(out: Path) -> tuple[str, str, str]:
     """(peak reaction, its displacement, final broken bonds) of a run's history.csv."""
-    import numpy as np
-
-    from ..output import read_csv_columns
+    from ..output import peak_index, read_csv_columns
 
     try:
         h = read_csv_columns(out / "history.csv")
@@ -109,7 +107,7 @@ def _summary(out: Path) -> tuple[str, str, str]:
     f = h["reaction"]
     if not f.size:
         return "", "", ""
-    k = int(np.argmax(np.abs(f)))
+    k = peak_index(f)
     return repr(float(f[k])), repr(float(h["displacement"][k])), str(int(h["broken_bonds"][-1]))
 
 
