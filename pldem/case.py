@@ -677,6 +677,39 @@ def _check_coordinates(lower: tuple[float, ...], upper: tuple[float, ...], g: di
         )
 
 
+FEATURE_REACH = 100.0
+"""How far (in body sizes) a crack, hole or notch may reach beyond the body's box."""
+
+
+def _check_features_near(g: Geometry) -> None:
+    """Refuse a crack, hole or notch point more than :data:`FEATURE_REACH` body sizes out.
+
+    Such a point is a typo, and the boundary sampling of a feature spans its whole
+    extent: a notch vertex at -6.4e16 mm asked for 1e16 samples (a MemoryError).
+    """
+    lower, upper = np.asarray(g.lower, dtype=float), np.asarray(g.upper, dtype=float)
+    size = float(np.max(upper - lower))
+    features: list[tuple[str, Any, Array]] = []
+    for k, crack in enumerate(g.cracks):
+        features.append((f"geometry.cracks[{k}]", crack.as_dict(), np.asarray(crack.points())))
+    for k, hole in enumerate(g.holes):
+        centre = np.asarray(hole.center, dtype=float)
+        box = np.stack([centre - hole.radius, centre + hole.radius])
+        features.append((f"geometry.holes[{k}]", {"center": list(hole.center)}, box))
+    for k, notch in enumerate(g.notches):
+        key, value = notch.key(k)
+        corners = notch.vertices if not notch.is_box else (notch.lower, notch.upper)
+        features.append((key, value, np.asarray(corners, dtype=float)))
+    for key, value, pts in features:
+        out = np.maximum(lower - pts, pts - upper).max(initial=0.0)
+        if not out <= FEATURE_REACH * size:
+            raise CaseError(
+                f"reaches {out:.3g} mm beyond the body ({FEATURE_REACH:g} body sizes at most)",
+                key,
+                value,
+            )
+
+
 def _sections(data: dict, text: str, source: str) -> Case:
     """Typed sections of validated data, plus the checks that combine sections."""
     g = data["geometry"]
@@ -719,6 +752,8 @@ def _sections(data: dict, text: str, source: str) -> Case:
         mesh_path=str(mesh_path) if mesh_path is not None else None,
         mesh_mode=g.get("mesh_mode", "fill"),
     )
+    if mesh_path is None:
+        _check_features_near(geometry)
     for k, notch in enumerate(geometry.notches):
         if not notch.is_box and dim == 3:
             try:

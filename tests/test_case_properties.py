@@ -231,3 +231,14 @@ def test_deleting_any_single_key_builds_or_raises_case_error(path):
         build_setup(parse_case(dumps(doc)))
     except CaseError as err:
         assert "\n" not in str(err)
+
+
+def test_a_feature_far_beyond_the_body_is_refused_in_one_line():
+    """A notch vertex at -6.4e16 mm (found by the property test above) once asked the
+    boundary sampling for 1e16 points (a MemoryError); it is a typo, refused by name."""
+    text = BASE_TEXT.replace("[[37.0, 6.0], [41.0, 6.0]", "[[-6.4e16, 6.0], [41.0, 6.0]")
+    with pytest.raises(CaseError) as exc:
+        parse_case(text, "far.toml")
+    message = str(exc.value)
+    assert "geometry.notches[0].vertices" in message and "6.4e+16" in message
+    assert "\n" not in message
