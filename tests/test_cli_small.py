@@ -67,4 +67,4 @@ def test_missing_command_says_what_to_give(capsys):
     assert main([]) == 2
     err = capsys.readouterr().err
     assert "usage: pldem [-h] [--version] command [options]" in err
-    assert "pldem: error: give a command: run, info, plot, calibrate" in err
+    assert "pldem: error: give a command: run, sweep, info, plot, calibrate" in err
