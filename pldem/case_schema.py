@@ -585,6 +585,13 @@ def _dimension_rule(raw: dict, out: dict, key: str) -> None:
         )
     if not cells and not given:
         raise CaseError("give exactly one of 'spacing' and 'count'", "particles")
+    names = EDGES if dim == 2 else EDGES + FACES_3D  # a 2D case lists its own names only
+    for k, s in enumerate(out["supports"]):
+        region = s["region"]
+        if isinstance(region, str) and region not in EDGES + FACES_3D:
+            raise CaseError(
+                f"unknown value; choose one of {', '.join(names)}", f"supports[{k}].region", region
+            )
     if dim == 3:
         return
     for k, s in enumerate(out["supports"]):
@@ -821,7 +828,7 @@ _SUPPORT = Table(
             type_text="non-empty string, unique",
         ),
         "region": Key(
-            OneOf((String(EDGES + FACES_3D), _BOX)),
+            OneOf((String(nonempty=True), _BOX)),  # the names, per dimension: _dimension_rule
             REQUIRED,
             "",
             "which particles: a named face/edge/corner of the particle cloud, or a box (see "

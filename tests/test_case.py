@@ -371,3 +371,44 @@ def test_every_schema_key_is_documented():
     doc = (ROOT / "docs" / "case-format.md").read_text()
     missing = [path for path, _ in iter_keys() if f"`{path}`" not in doc]
     assert not missing, f"undocumented keys: {missing}"
+
+
+@pytest.mark.parametrize(
+    ("dim", "listed", "absent"),
+    [(2, "top_right", "front"), (3, "bottom_left_back", None)],
+)
+def test_an_unknown_region_lists_the_names_of_the_case_dimension(dim, listed, absent):
+    """A 2D case's region error lists the 2D names only; a 3D case's lists the 3D ones too."""
+    if dim == 2:
+        geometry, fixed = "width = 10.0\nheight = 10.0", '["x", "y"]'
+    else:
+        geometry, fixed = (
+            "dim = 3\nlower = [0.0, 0.0, 0.0]\nupper = [4.0, 4.0, 4.0]",
+            '["x", "y", "z"]',
+        )
+    arrangement = "square" if dim == 2 else "simple_cubic"
+    text = f"""
+[material]
+E = 2.0e4
+tensile_strength = 5.0
+[particles]
+arrangement = "{arrangement}"
+spacing = 1.0
+[geometry]
+{geometry}
+[[supports]]
+name = "b"
+region = "bottm"
+fixed = {fixed}
+[[supports]]
+name = "t"
+region = "top"
+displacement = {{ y = 0.1 }}
+"""
+    with pytest.raises(CaseError) as exc:
+        parse_case(text)
+    message = str(exc.value)
+    assert "supports[0].region = 'bottm'" in message and listed in message
+    assert "\n" not in message
+    if absent is not None:
+        assert absent not in message
