@@ -379,32 +379,14 @@ def test_every_schema_key_is_documented():
 )
 def test_an_unknown_region_lists_the_names_of_the_case_dimension(dim, listed, absent):
     """A 2D case's region error lists the 2D names only; a 3D case's lists the 3D ones too."""
-    if dim == 2:
-        geometry, fixed = "width = 10.0\nheight = 10.0", '["x", "y"]'
-    else:
-        geometry, fixed = (
-            "dim = 3\nlower = [0.0, 0.0, 0.0]\nupper = [4.0, 4.0, 4.0]",
-            '["x", "y", "z"]',
-        )
-    arrangement = "square" if dim == 2 else "simple_cubic"
-    text = f"""
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-arrangement = "{arrangement}"
-spacing = 1.0
-[geometry]
-{geometry}
-[[supports]]
-name = "b"
-region = "bottm"
-fixed = {fixed}
-[[supports]]
-name = "t"
-region = "top"
-displacement = {{ y = 0.1 }}
-"""
+    from _builders import SMALL_CASE, support
+
+    text = SMALL_CASE.split("\n[[supports]]")[0]
+    if dim == 3:
+        box = "dim = 3\nlower = [0.0, 0.0, 0.0]\nupper = [8.0, 8.0, 8.0]"
+        text = text.replace("width = 20.0\nheight = 30.0", box)
+    text += "\n" + support("b", "xy" if dim == 2 else "xyz", region="bottm")
+    text += "\n" + support("t", uy=0.1, region="top")
     with pytest.raises(CaseError) as exc:
         parse_case(text)
     message = str(exc.value)
