@@ -355,6 +355,8 @@ def uniaxial_strength(
     GT = G.T.tocsr()
     nw = G.shape[1]
 
+    stiff = None if term is None else term.stiffness  # the term's S-stiffness per particle
+
     def factor(K: Array, weight: Array | None = None):
         """Solver of ``J^T H J dz = -g`` for the elongation Hessian ``H`` (:func:`_energy_hessian`).
 
@@ -363,7 +365,6 @@ def uniaxial_strength(
         complement for the few free strains (they couple every bond).
         """
         star = None if weight is None else _star(sample, weight)
-        stiff = None if term is None else term.stiffness
         if star is None:
             solve = splu((GT @ sp.diags(K) @ G).tocsc()).solve
             Hwe = GT @ (K[:, None] * Af)
@@ -385,7 +386,6 @@ def uniaxial_strength(
     # linear response to a unit axial strain: J^T H (J z + a) = 0
     K_rest = np.full(L.size, float(K0))
     star_rest = None if term is None else _star(sample, L)
-    stiff = None if term is None else term.stiffness
     load = np.asarray(_energy_hessian(J, a[:, None], K_rest, star_rest, stiff))[:, 0]
     z_unit = factor(K_rest, None if term is None else L)(load)
     t_lin = ec / float(np.quantile((J @ z_unit + a) / L, STRENGTH_QUANTILE))
