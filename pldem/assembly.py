@@ -48,6 +48,19 @@ class PairResponse:
     in_contact: NDArray[np.bool_]
     volumetric_weight: Array | None = None
     """``L K / K0`` [m] (mm): the many-body term's ``G`` (:mod:`pldem.many_body`), or None."""
+    volumetric_energy: Array | None = None
+    """The many-body term's energy shares [m] (N mm), included in ``energy``, or None."""
+
+    @property
+    def bond_energy(self) -> Array:
+        """The pair law's part of ``energy`` [m] (N mm): what a bond takes with it at removal.
+
+        The many-body term's shares belong to the particles, whose energy stays
+        (through their other pairs) when one of their bonds breaks.
+        """
+        if self.volumetric_energy is None:
+            return self.energy
+        return self.energy - self.volumetric_energy
 
 
 def pair_geometry(
@@ -176,23 +189,22 @@ def pair_response(
             F[q] = pl.contact_force(sq, sc, cc, nc)
             K[q] = pl.contact_stiffness(sq, sc, cc, nc)
             energy[q] = pl.contact_energy(sq, sc, cc, nc)
-    weight = None
+    weight = energy_mb = None
     if model.volumetric is not None:  # Eq. 8: extra tension along the intact bonds
         pairs, law = model.pairs, model.law
-        F_pair, K_pair, dK = mb.measured_force(
-            e,
-            law.K0,
-            np.where(intact, F, 0.0),
-            np.where(intact, pl.lj_stiffness(s, c.R, law.K0, law.n), 0.0),
-            np.where(intact, pl.lj_stiffness_derivative(s, c.R, law.K0, law.n), 0.0),
+        b = np.flatnonzero(intact)
+        m, dm, ddm = (np.zeros_like(e) for _ in range(3))
+        m[b], dm[b], ddm[b] = pl.dilatation_force(
+            s[b], c.R[b], law.K0, law.n, law.softening, law.tail, e[b]
         )
+        F_pair, K_pair, dK = mb.measured_force(e, law.K0, m, dm, ddm)
         F_pair, K_pair = np.where(intact, F_pair, 0.0), np.where(intact, K_pair, 0.0)
         F_mb, K_mb, energy_mb, weight = mb.volumetric_response(
             model.volumetric, pairs.i, pairs.j, pairs.length, law.K0, F_pair, K_pair, dK
         )
         F, energy = F + F_mb, energy + energy_mb
         K = K + K_mb if not clip else np.maximum(K + K_mb, 0.0)
-    return PairResponse(F, K, s, r, p, energy, in_contact, weight)
+    return PairResponse(F, K, s, r, p, energy, in_contact, weight, energy_mb)
 
 
 def internal_force(model: Model, resp: PairResponse) -> Array:

@@ -36,9 +36,8 @@ from scipy.optimize import brentq, minimize_scalar, root
 from .pair_laws import (
     SOFTENING_SHAPES,
     cohesive_response,
-    lj_force,
+    dilatation_force,
     lj_peak_force,
-    lj_stiffness,
     peak_ratio,
     tail_for_work_ratio,
     work_ratio,
@@ -161,18 +160,14 @@ def _virial_stress(
     p = offsets / L[:, None]
     stretch = np.einsum("bi,ij,bj->b", p, strain, p)  # bond strain
     R = L * ec / (peak_ratio(n) - 1.0)
-    if softening == "none":
-        F = lj_force(R + L * stretch, R, K0, n)
-    else:
-        F, _, _ = cohesive_response(R + L * stretch, R, K0, n, softening, tail, None, L * stretch)
+    e = L * stretch
+    F, K, _ = cohesive_response(R + e, R, K0, n, softening, tail, None, e)
     sig = np.einsum("b,b,bi,bj->ij", F, L, p, p) / (2.0 * volume)
     if volumetric:  # n = sum L F / (K0 W), dn/deps = sum L^2 K p p / (K0 W)
         from .many_body import measured_force
 
         W = float(np.sum(L**2))
-        e = L * stretch
-        zero = np.zeros_like(e)
-        Fm, Km, _ = measured_force(e, K0, F, lj_stiffness(R + e, R, K0, n), zero)
+        Fm, Km, _ = measured_force(e, K0, *dilatation_force(R + e, R, K0, n, softening, tail, e))
         n_i = float(L @ Fm) / (K0 * W)
         sig = sig + volumetric * n_i * np.einsum("b,bi,bj->ij", L**2 * Km, p, p) / W
     return sig, stretch
@@ -222,10 +217,12 @@ def _uniaxial_state(
     softening: str = "none",
     tail: float = 0.0,
     guess: Array | None = None,
+    volumetric: float = 0.0,
 ) -> tuple[Array, Array, Array]:
     """Stress [dim, dim], bond strains [k] and lateral strains at axial strain ``eps_axial``.
 
-    The lateral strains make the lateral stresses zero (``guess``: a start for them).
+    The lateral strains make the lateral stresses zero (``guess``: a start for them);
+    ``volumetric`` as in :func:`_virial_stress`.
     """
     dim = offsets.shape[1]
     lateral = [d for d in range(dim) if d != axis]
@@ -237,12 +234,16 @@ def _uniaxial_state(
         return e
 
     def lateral_stress(lat: Array) -> Array:
-        sig, _ = _virial_stress(strain(lat), offsets, 1.0, volume, ec, n, softening, tail)
+        sig, _ = _virial_stress(
+            strain(lat), offsets, 1.0, volume, ec, n, softening, tail, volumetric
+        )
         return sig[lateral, lateral]
 
     start = -0.3 * eps_axial * np.ones(len(lateral)) if guess is None else guess
     sol = root(lateral_stress, start, tol=1e-14)
-    sig, stretch = _virial_stress(strain(sol.x), offsets, 1.0, volume, ec, n, softening, tail)
+    sig, stretch = _virial_stress(
+        strain(sol.x), offsets, 1.0, volume, ec, n, softening, tail, volumetric
+    )
     return sig, stretch, sol.x
 
 
@@ -253,6 +254,7 @@ def uniaxial_peak_ratio(
     softening: str,
     tail: float,
     axis: int = 0,
+    volumetric: float = 0.0,
 ) -> float:
     """Return ``f_t / (K0 critical_strain)``: the peak of uniform uniaxial stress.
 
@@ -261,10 +263,11 @@ def uniaxial_peak_ratio(
     lattice's stress peaks later and higher than at the first ``s_d``: the
     maximum of the axial stress along the uniform path (lateral stresses
     zero, every bond on its envelope) is the strength.  ``"none"`` is
-    :func:`uniaxial_strength_ratio`.
+    :func:`uniaxial_strength_ratio`.  ``volumetric``: ``kappa / K0`` (1/mm) of
+    the many-body term (:func:`_virial_stress`).
     """
     if softening == "none":
-        return uniaxial_strength_ratio(offsets, volume, n, axis)
+        return uniaxial_strength_ratio(offsets, volume, n, axis, volumetric)
     ec = 1e-4  # the response is self-similar in ec (and K0)
     xd = peak_ratio(n) - 1.0
 
@@ -273,7 +276,7 @@ def uniaxial_peak_ratio(
     def stress(t: float) -> float:
         with np.errstate(invalid="ignore", divide="ignore"):
             sig, _, lat = _uniaxial_state(
-                t * ec, offsets, volume, n, axis, ec, softening, tail, last[0]
+                t * ec, offsets, volume, n, axis, ec, softening, tail, last[0], volumetric
             )
         value = float(sig[axis, axis])
         if not np.isfinite(value):  # lateral bonds at their hard core
@@ -919,9 +922,15 @@ in the reference state (docs/model.md, small displacements)."""
 
 def _softening_fit(
     ft: float, Gf: float, offsets: Array, volume: float, K0: float, n: float,
-    softening: str, axis: int,
+    softening: str, axis: int, volumetric: float = 0.0,
 ) -> tuple[float, float] | None:  # fmt: skip
-    """Root ``(tau, ec)`` of (*) for the branch ``softening``; None when it has none."""
+    """Root ``(tau, ec)`` of (*) for the branch ``softening``; None when it has none.
+
+    ``volumetric``: ``kappa / K0`` of the many-body term, which changes the
+    strength ratio ``P`` but not ``g``: the term's energy is a function of the
+    bond forces, zero at rest and again once the crossing bonds are at ``s_f``
+    (docs/model.md, section 10), so it dissipates nothing across a crack.
+    """
     g = fracture_energy_ratio(offsets, volume, n, _unit_normal(offsets.shape[1], axis))
 
     def tail_for(P: float) -> float:
@@ -930,19 +939,19 @@ def _softening_fit(
 
     # Fixed point tau = tail_for(P(tau)): P varies slowly with tau (a few % over the
     # whole range), so it converges in a few evaluations of P; brentq on (*) if not.
-    P = uniaxial_strength_ratio(offsets, volume, n, axis)
+    P = uniaxial_strength_ratio(offsets, volume, n, axis, volumetric)
     tau = tail_for(P)
     for _ in range(30):
         if not 0.0 < tau < 1e7:
             return None
-        P = uniaxial_peak_ratio(offsets, volume, n, softening, tau, axis)
+        P = uniaxial_peak_ratio(offsets, volume, n, softening, tau, axis, volumetric)
         new = tail_for(P)
         if abs(new - tau) <= 1e-10 * tau:
             return float(new), float(ft / (K0 * P))
         tau = new
 
     def excess(t: float) -> float:
-        P = uniaxial_peak_ratio(offsets, volume, n, softening, t, axis)
+        P = uniaxial_peak_ratio(offsets, volume, n, softening, t, axis, volumetric)
         return g * ft**2 * work_ratio(softening, t, n) / (K0 * P**2) - Gf
 
     lo, hi = 1e-6, 1.0
@@ -953,8 +962,17 @@ def _softening_fit(
         if hi > 1e7:
             return None
     tau = brentq(excess, lo, hi, xtol=1e-12, rtol=1e-10)
-    P = uniaxial_peak_ratio(offsets, volume, n, softening, tau, axis)
+    P = uniaxial_peak_ratio(offsets, volume, n, softening, tau, axis, volumetric)
     return float(tau), float(ft / (K0 * P))
+
+
+def too_brittle_message(Gf: float, G_d: float, ft: float, spacing: float, l_ch: float) -> str:
+    """The refusal of a ``G_f`` below what bonds of strength ``ft`` store to their peak."""
+    return (
+        f"fracture_energy {Gf:g} is below the {G_d:.4g} N/mm that bonds of strength {ft:g} "
+        f"store up to their peak at spacing {spacing:g} (l_ch = {l_ch:.4g}); use spacing < "
+        f"{spacing * Gf / G_d:.4g}"
+    )
 
 
 def calibrate_softening(
@@ -969,12 +987,17 @@ def calibrate_softening(
     axis: int = 0,
     softening: str = "linear",
     check_final_strain: bool = True,
+    poisson_ratio: float | None = None,
+    plane: str = "stress",
 ) -> Calibration:
     """Fit ``K0`` to ``E``, the peak stretch to ``f_t`` and the softening branch to ``G_f``.
 
     The uniform lattice then fails at ``f_t`` (peak of uniaxial stress, with
     the softening branch) and breaking every bond across a unit area of a plane
     normal to ``axis`` dissipates ``G_f``, at any spacing the law can honour.
+    With ``poisson_ratio`` the many-body term joins the pairs as in
+    :func:`calibrate`; it changes the strength ratio, not the energy a crack
+    costs (:func:`_softening_fit`).
 
     Parameters
     ----------
@@ -988,6 +1011,8 @@ def calibrate_softening(
         Shape of the branch past the peak (:data:`pldem.pair_laws.SOFTENING_SHAPES`).
     check_final_strain : bool
         Refuse bonds that would stretch past :data:`MAX_FINAL_STRAIN` before breaking.
+    poisson_ratio, plane
+        As in :func:`calibrate`.
 
     Raises
     ------
@@ -1011,22 +1036,24 @@ def calibrate_softening(
     if not (np.isfinite(fracture_energy) and fracture_energy > 0):
         raise ValueError(f"fracture_energy must be a positive number, got {fracture_energy!r}")
     brittle = calibrate(
-        youngs_modulus, tensile_strength, arrangement, spacing, horizon, n, thickness, axis
-    )
+        youngs_modulus, tensile_strength, arrangement, spacing, horizon, n, thickness, axis,
+        poisson_ratio, plane,
+    )  # fmt: skip
     G_d = fracture_properties(brittle, thickness, axis).fracture_energy
     l_ch = youngs_modulus * fracture_energy / tensile_strength**2
-    fit = _softening_fit(tensile_strength, fracture_energy, offsets, volume, K0, n, softening, axis)
+    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
+    kappa = brittle.volumetric_modulus
+    K0, E_fit = brittle.K0, brittle.youngs_modulus  # the term's (and plane strain's) fit
+    fit = _softening_fit(
+        tensile_strength, fracture_energy, offsets, volume, K0, n, softening, axis, kappa / K0
+    )
     if fit is None and fracture_energy <= G_d:
-        raise ValueError(
-            f"fracture_energy {fracture_energy:g} is below the {G_d:.4g} N/mm that bonds of "
-            f"strength {tensile_strength:g} store up to their peak at spacing {spacing:g} "
-            f"(l_ch = {l_ch:.4g}); use spacing < {spacing * fracture_energy / G_d:.4g}"
-        )
+        raise ValueError(too_brittle_message(fracture_energy, G_d, tensile_strength, spacing, l_ch))
     if fit is None:  # lennard_jones: Eq. 11 to infinity is (2n+1)^2/n^2 times the peak work
         # the most it carries: the whole of Eq. 11, with the strength fitted to that law;
         # proportional to the spacing like G_d
         g = fracture_energy_ratio(offsets, volume, n, _unit_normal(offsets.shape[1], axis))
-        P = uniaxial_peak_ratio(offsets, volume, n, softening, 1e9, axis)
+        P = uniaxial_peak_ratio(offsets, volume, n, softening, 1e9, axis, kappa / K0)
         G_max = g * tensile_strength**2 * work_ratio(softening, 1e9, n) / (K0 * P**2)
         raise ValueError(
             f"fracture_energy {fracture_energy:g} is beyond the {G_max:.4g} N/mm that Eq. 11 "
@@ -1034,17 +1061,17 @@ def calibrate_softening(
             f"{spacing * fracture_energy / G_max:.5g} or softening = 'linear'"
         )
     tau, ec = fit
-    check_peak_strain(ec, tensile_strength, youngs_modulus, n)
-    unit = elastic_constants(elasticity_tensor(offsets, 1.0, volume), axis)
+    check_peak_strain(ec, tensile_strength, E_fit, n)
     cal = peak_calibration(
-        K0, ec, n, youngs_modulus, tensile_strength, arrangement, spacing, horizon, axis,
+        K0, ec, n, E_fit, tensile_strength, arrangement, spacing, horizon, axis,
         thickness,
-        poisson_ratio=unit.poisson_ratio,
-        constrained_modulus=unit.constrained_modulus * K0,
+        poisson_ratio=brittle.poisson_ratio,
+        constrained_modulus=brittle.constrained_modulus,
         anisotropy=unit.anisotropy,
         bonds_per_particle=int(offsets.shape[0]),
         softening=softening,
         tail=tau,
+        volumetric_modulus=float(kappa),
     )  # fmt: skip
     if cal.final_strain > MAX_FINAL_STRAIN and check_final_strain:
         # the final strain grows about like 1 / spacing (G_d is proportional to the
@@ -1053,7 +1080,7 @@ def calibrate_softening(
         for _ in range(2):
             trial = calibrate_softening(
                 youngs_modulus, tensile_strength, fracture_energy, arrangement, coarser,
-                horizon, n, thickness, axis, softening, check_final_strain=False,
+                horizon, n, thickness, axis, softening, False, poisson_ratio, plane,
             )  # fmt: skip
             coarser *= trial.final_strain / MAX_FINAL_STRAIN
         raise ValueError(

@@ -1259,27 +1259,24 @@ def _build_setup(case: Case) -> Setup:
     # the arguments every calibration takes after E and its strength
     lattice = (ps.arrangement, spacing, pot.horizon, pot.n, mat.thickness, axis)
     try:
+        poisson = mat.poisson if pot.many_body else None
         if ps.irregular:
-            assert mat.tensile_strength is not None  # the schema refuses fracture_energy
+            assert mat.tensile_strength is not None  # the schema asks for it
             cal = calibrate_irregular(
                 mat.E, mat.tensile_strength, *lattice, ps.disorder, particles.dim,
-                poisson_ratio=mat.poisson if pot.many_body else None, plane=mat.plane,
+                poisson_ratio=poisson, plane=mat.plane, fracture_energy=mat.fracture_energy,
+                softening=pot.softening,
             )  # fmt: skip
         elif mat.fracture_energy is not None and mat.tensile_strength is not None:
             cal = calibrate_softening(
-                mat.E, mat.tensile_strength, mat.fracture_energy, *lattice, pot.softening
-            )
+                mat.E, mat.tensile_strength, mat.fracture_energy, *lattice, pot.softening,
+                poisson_ratio=poisson, plane=mat.plane,
+            )  # fmt: skip
         elif mat.fracture_energy is not None:
             cal = calibrate_fracture_energy(mat.E, mat.fracture_energy, *lattice)
         else:
             assert mat.tensile_strength is not None  # the schema asks for one of the two
-            cal = calibrate(
-                mat.E,
-                mat.tensile_strength,
-                *lattice,
-                mat.poisson if pot.many_body else None,
-                mat.plane,
-            )
+            cal = calibrate(mat.E, mat.tensile_strength, *lattice, poisson, mat.plane)
         law = LennardJonesLaw(
             cal.K0,
             pot.n,

@@ -165,8 +165,9 @@ class Material(Options):
         "N/mm",
         "fracture energy G_f: alone, the brittle bonds' peak stretch is set so that breaking the "
         "bonds across a plane normal to the loading axis dissipates G_f per unit area (the "
-        "implied strength is shown by `pldem info`); with `tensile_strength`, the softening "
-        "branch past the peak is (strength and toughness both honoured, docs/model.md)",
+        "implied strength is shown by `pldem info`; lattices only); with `tensile_strength`, "
+        "the softening branch past the peak is (strength and toughness both honoured, on "
+        "lattices and irregular sets, with or without `potential.many_body`; docs/model.md)",
     )
     thickness: float = option(
         1.0,
@@ -233,8 +234,9 @@ class Potential(Options):
         Boolean(),
         "",
         "add the many-body term of Eq. 8 (a volumetric energy per particle, docs/model.md "
-        "section 10) so that `material.poisson` is honoured; brittle bonds "
-        "(`tensile_strength` alone), also under `mpirun`",
+        "section 10) so that `material.poisson` is honoured; with brittle bonds "
+        "(`tensile_strength` alone) or softening ones (with `fracture_energy` too), on "
+        "lattices and irregular sets, also under `mpirun`",
     )
     damage: bool = option(
         True,
@@ -489,7 +491,7 @@ def _softening_rule(raw: dict, out: dict, key: str) -> None:
 
 
 def _many_body_rule(raw: dict, out: dict, key: str) -> None:
-    """The many-body term needs a Poisson ratio to fit and brittle bonds; plane strain needs it."""
+    """The many-body term needs a Poisson ratio to fit and a strength; plane strain needs it."""
     material, potential = raw.get("material", {}), raw.get("potential", {})
     if potential.get("many_body") is not True:
         if material.get("plane", "stress") != "stress":
@@ -509,10 +511,10 @@ def _many_body_rule(raw: dict, out: dict, key: str) -> None:
         raise CaseError(
             "must lie in 0..0.45 with potential.many_body", "material.poisson", material["poisson"]
         )
-    if "fracture_energy" in material:
+    if "fracture_energy" in material and "tensile_strength" not in material:
         raise CaseError(
-            "the many-body term is calibrated for brittle bonds from tensile_strength alone "
-            "(not with fracture_energy yet)",
+            "the many-body term needs material.tensile_strength (with fracture_energy too, "
+            "the bonds soften past their peak)",
             "potential.many_body",
             True,
         )
@@ -569,10 +571,10 @@ def _dimension_rule(raw: dict, out: dict, key: str) -> None:
             "particles.arrangement",
             p["arrangement"],
         )
-    if irregular and "fracture_energy" in out["material"]:
+    if irregular and "tensile_strength" not in raw.get("material", {}):
         raise CaseError(
-            "is not calibrated for irregular arrangements yet (homogenisation fits E and "
-            "tensile_strength only)",
+            "irregular arrangements need material.tensile_strength (with fracture_energy the "
+            "bonds soften: homogenisation fits E, f_t and then G_f)",
             "material.fracture_energy",
             out["material"]["fracture_energy"],
         )

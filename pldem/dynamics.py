@@ -350,7 +350,7 @@ def integrate(
         if opts.break_bonds:
             idx = bonds_to_break(resp.s, model.constants.s_break, new.intact, "all")
             if idx.size:
-                new.dissipated += float(resp.energy[idx].sum())
+                new.dissipated += float(resp.bond_energy[idx].sum())
                 new.intact[idx] = False
                 broken_since += idx.size
                 new.fragment, new.active = find_fragments(model, new.intact)

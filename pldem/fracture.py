@@ -99,8 +99,10 @@ def update_damage(
     _, _, stored = bond_law(model, resp.s[grow], e[grow], grow, new)
     energy = resp.energy.copy()
     lost = np.zeros_like(energy)
-    lost[grow] = energy[grow] - stored
-    energy[grow] = stored
+    # the pair law's part only: the force, hence the many-body term's energy, is the same
+    # on both sides of the update (the bond is on its loading branch)
+    lost[grow] = resp.bond_energy[grow] - stored
+    energy[grow] -= lost[grow]
     return new, replace(resp, energy=energy), lost
 
 

@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import lru_cache, partial
 
 import numpy as np
 import scipy.sparse as sp
@@ -44,7 +44,9 @@ from numpy.typing import NDArray
 from scipy.sparse.linalg import splu
 from scipy.spatial import cKDTree
 
+from .cache import persistent
 from .calibration import (
+    MAX_FINAL_STRAIN,
     MIN_CRITICAL_STRAIN,
     SCALE_RANGE,
     Calibration,
@@ -54,6 +56,7 @@ from .calibration import (
     elastic_constants,
     in_plane_target,
     peak_calibration,
+    too_brittle_message,
 )
 from .linear_solvers import cholmod_available
 from .many_body import (
@@ -63,7 +66,12 @@ from .many_body import (
     volumetric_modulus,
     volumetric_response,
 )
-from .pair_laws import lj_force, lj_stiffness, lj_stiffness_derivative, peak_ratio
+from .pair_laws import (
+    cohesive_response,
+    dilatation_force,
+    peak_ratio,
+    tail_for_work_ratio,
+)
 from .particles import (
     MAX_DISORDER,
     POISSON_MIN_DISTANCE,
@@ -81,6 +89,8 @@ CALIBRATION_SEEDS = (0, 1, 2, 3, 4, 5)
 """Seeds of the calibration samples (independent of a body's seed)."""
 SAMPLE_CELLS = 32
 """Sample size in spacings per side (2D)."""
+PEAK_STEP = 0.02
+"""Strain steps (of the strain at the quantile point) of the peak search with softening bonds."""
 SAMPLE_CELLS_3D = 10
 """Sample size in spacings per side in 3D (about 1000 particles; accuracy not tested)."""
 
@@ -281,9 +291,11 @@ def _energy_hessian(
 def _symmetric_solver(H: sp.spmatrix | Array) -> Callable[[Array], Array]:
     """``b -> H^-1 b`` for a symmetric sparse ``H`` (b [k] or [k, c]).
 
-    CHOLMOD where it imports and ``H`` is positive definite, else SuperLU: the
-    many-body term's Hessian couples neighbours of neighbours (3x the entries
-    of the pairs'), where SuperLU's unsymmetric factor took 5x longer.
+    CHOLMOD where it imports and ``H`` is positive definite, else SuperLU with
+    a symmetric ordering: the many-body term's Hessian couples neighbours of
+    neighbours (3x the entries of the pairs'), where SuperLU's unsymmetric
+    factor took 5x longer; on the pairs' Hessian SuperLU's default took 0.11 s
+    a factor for a sample of 1,024 particles.
     """
     H = sp.csc_matrix(H)
     if cholmod_available():
@@ -294,7 +306,7 @@ def _symmetric_solver(H: sp.spmatrix | Array) -> Callable[[Array], Array]:
             return lambda b: np.asarray(factor(b))
         except CholmodNotPositiveDefiniteError:
             pass
-    return splu(H).solve
+    return splu(H, permc_spec="MMD_AT_PLUS_A").solve  # a symmetric pattern's ordering
 
 
 def elastic_response(sample: Sample, K0: float = 1.0, term: VolumetricTerm | None = None) -> Array:
@@ -334,15 +346,21 @@ def linear_bond_strains(sample: Sample, axis: int = 0) -> Array:
 
 def uniaxial_strength(
     sample: Sample, K0: float, critical_strain: float, n: float = 2.0, axis: int = 0,
-    term: VolumetricTerm | None = None,
+    term: VolumetricTerm | None = None, softening: str = "none", tail: float = 0.0,
 ) -> float:  # fmt: skip
-    """Axial stress (MPa) of uniaxial stress along ``axis`` when 1 % of the bonds reach ``s_d``.
+    """The strength (MPa) of the sample under uniaxial stress along ``axis``.
 
     Newton on the periodic fluctuation and the free macroscopic strains (their
     stresses zero) with the pair law of Eq. 11, ``R = L ec / (s_d/R - 1)``, and
     the many-body ``term`` of Eq. 8 if given (its force-measured ``S_i``,
-    :func:`pldem.many_body.volumetric_response`); the axial strain is found by
-    root finding on the :data:`STRENGTH_QUANTILE` of the bond strains.
+    :func:`pldem.many_body.volumetric_response`).  With the brittle law
+    (``softening = "none"``) the strength is the axial stress when
+    :data:`STRENGTH_QUANTILE` of the bonds reach ``s_d`` (root finding on that
+    quantile of the bond strains): past it the bonds break.  With a softening
+    branch (``softening``, ``tail``: :func:`pldem.pair_laws.cohesive_response`,
+    followed monotonically) the bonds past ``s_d`` keep part of their force and
+    the stress still rises: the strength is the peak of the axial stress along
+    the path, found by stepping on from that point and a golden-section search.
     """
     G, A = _kinematics(sample)
     free = [c for c in range(A.shape[1]) if c != axis]
@@ -366,7 +384,7 @@ def uniaxial_strength(
         """
         star = None if weight is None else _star(sample, weight)
         if star is None:
-            solve = splu((GT @ sp.diags(K) @ G).tocsc()).solve
+            solve = _symmetric_solver(GT @ sp.diags(K) @ G)
             Hwe = GT @ (K[:, None] * Af)
             S = Af.T @ (K[:, None] * Af)
         else:
@@ -391,24 +409,20 @@ def uniaxial_strength(
     t_lin = ec / float(np.quantile((J @ z_unit + a) / L, STRENGTH_QUANTILE))
     tol = 1e-8 * K0 * ec * float(L.mean())  # residual force (N): 1e-8 of a bond's peak
 
+    law = (K0, n, softening, tail)
+
     def bond_response(delta: Array) -> tuple[Array, Array, Array | None]:
         """Bond force ``dE/d delta`` [m] (N), the Hessian's diagonal [m] (N/mm), ``G`` weights."""
         with np.errstate(invalid="ignore", divide="ignore"):
-            F = lj_force(R + delta, R, K0, n)
-            K = lj_stiffness(R + delta, R, K0, n)
+            F, K, _ = cohesive_response(R + delta, R, *law, None, delta)
             if term is None:
                 return F, K, None
-            dK = lj_stiffness_derivative(R + delta, R, K0, n)
-        Fm, Km, dKm = measured_force(delta, K0, F, K, dK)
+            m = dilatation_force(R + delta, R, *law, delta)
+        Fm, Km, dKm = measured_force(delta, K0, *m)
         F_mb, K_mb, _, weight = volumetric_response(term, sample.i, sample.j, L, K0, Fm, Km, dKm)
         return F + F_mb, K + K_mb, weight
 
-    def residual(t: float, z: Array) -> Array:
-        delta = J @ z + a * t
-        if term is None:
-            with np.errstate(invalid="ignore", divide="ignore"):
-                return J.T @ lj_force(R + delta, R, K0, n)
-        return J.T @ bond_response(delta)[0]
+    peak_elongation = (peak_ratio(n) - 1.0) * R  # [m] (mm): where a softening branch starts
 
     def solve(t: float, z: Array) -> Array:
         """Equilibrium at axial strain ``t`` by Newton from ``z``.
@@ -416,26 +430,48 @@ def uniaxial_strength(
         The exact tangent (the few bonds past their peak soften; the network around
         them keeps it positive definite), refactored unless the residual fell
         tenfold; a step that does not reduce the residual is halved, and the
-        tangent is then clipped at 1e-3 K0 (positive definite) for good.
+        tangent is then clipped at 1e-3 K0 (positive definite) for good.  A
+        softening branch starts with a kink at ``s_d``: a bond that crossed it in
+        the last step gets the chord of its force across the kink, else Newton
+        can cycle from one side to the other (the samples of a spacing with a
+        short tail stalled at a residual 1e5 times the tolerance).
         """
         step, last, clip = None, np.inf, False
-        g = residual(t, z)
+        delta = J @ z + a * t
+        F, K, weight = bond_response(delta)
+        g = J.T @ F
+        previous: tuple[Array, Array] | None = None
         for _ in range(100):
             size = float(np.abs(g).max())
             if size <= tol:
                 return z
             if step is None or size > 0.1 * last:
-                _, K, weight = bond_response(J @ z + a * t)
-                step = factor(np.maximum(K, 1e-3 * K0) if clip else K, weight)
+                K_used = K
+                if previous is not None and softening != "none":
+                    d0, F0 = previous
+                    crossed = (d0 > peak_elongation) != (delta > peak_elongation)
+                    crossed &= delta != d0
+                    if crossed.any():
+                        K_used = K.copy()
+                        K_used[crossed] = (F - F0)[crossed] / (delta - d0)[crossed]
+                step = factor(np.maximum(K_used, 1e-3 * K0) if clip else K_used, weight)
             last = size
             dz = step(g)
             for _ in range(12):
-                trial = residual(t, z + dz)
+                d_trial = J @ (z + dz) + a * t
+                F_trial, K_trial, w_trial = bond_response(d_trial)
+                trial = J.T @ F_trial
                 if np.all(np.isfinite(trial)) and np.abs(trial).max() < size:
                     break
                 dz, clip, step = 0.5 * dz, True, None
-            z, g = z + dz, trial
+            else:  # no step of 1/4096 of Newton's reduces the residual: give up now
+                break
+            previous = (delta, F)
+            z, g, delta, F, K, weight = z + dz, trial, d_trial, F_trial, K_trial, w_trial
         raise ArithmeticError(f"sample equilibrium at axial strain {t:.6g} did not converge")
+
+    def stress(t: float, z: Array) -> float:
+        return float(bond_response(J @ z + a * t)[0] @ a / sample.volume)
 
     def excess(z: Array, t: float) -> float:
         return float(np.quantile((J @ z + a * t) / L, STRENGTH_QUANTILE) / ec - 1.0)
@@ -452,6 +488,8 @@ def uniaxial_strength(
             z_hi = solve(t_hi, z_lo * (t_hi / t_lo))
         except ArithmeticError:
             if increment < 1e-3 * t_lin:
+                if softening != "none":  # the path snaps before 1 % of the bonds peak:
+                    return stress(t_lo, z_lo)  # its peak is the last equilibrium
                 raise
             increment *= 0.25  # past a local instability: smaller steps
             continue
@@ -464,18 +502,71 @@ def uniaxial_strength(
         increment = min(increment, max(-f_hi, 0.01) * t_hi)  # about the remaining distance
     base_t, base_z = t_lo, z_lo
     t_new, z_new = t_hi, z_hi
+    # with softening bonds the quantile point only starts the search for the peak
+    root_tolerance = 1e-9 if softening == "none" else 1e-3
     for _ in range(40):  # Illinois variant of regula falsi
         t_new = t_hi - f_hi * (t_hi - t_lo) / (f_hi - f_lo)
         z_new = solve(t_new, base_z * (t_new / base_t))
         f_new = excess(z_new, t_new)
-        if abs(f_new) <= 1e-9 or (t_hi - t_lo) <= 1e-10 * t_lin:
+        if abs(f_new) <= root_tolerance or (t_hi - t_lo) <= 1e-10 * t_lin:
             break
         if f_new < 0.0:
             t_lo, f_lo, f_hi = t_new, f_new, 0.5 * f_hi
             base_t, base_z = t_new, z_new
         else:
             t_hi, f_hi, f_lo = t_new, f_new, 0.5 * f_lo
-    return float(bond_response(J @ z_new + a * t_new)[0] @ a / sample.volume)
+
+    if softening == "none":
+        return stress(t_new, z_new)
+    return _peak_along(solve, stress, t_new, z_new, PEAK_STEP * t_new)
+
+
+def _peak_along(
+    solve: Callable[[float, Array], Array],
+    stress: Callable[[float, Array], float],
+    t: float,
+    z: Array,
+    increment: float,
+) -> float:
+    """Largest ``stress`` along the equilibrium path from ``(t, z)`` on (MPa).
+
+    Steps of ``increment`` while the stress rises (each solve from the last
+    state, scaled); then the vertex of the parabola through the three best
+    states, twice.  The peak is flat: with steps of 2 % of the strain the
+    vertex is within 1e-4 of it (tested against a bounded scalar search).  A
+    solve that fails (the path snaps past the peak) ends the stepping.
+    """
+    states = [(t, z, stress(t, z))]
+    for _ in range(200):
+        t_last, z_last, _ = states[-1]
+        t_next = t_last + increment
+        try:
+            z_next = solve(t_next, z_last * (t_next / t_last))
+        except ArithmeticError:
+            break
+        states.append((t_next, z_next, stress(t_next, z_next)))
+        if states[-1][2] < states[-2][2]:
+            break
+    else:
+        raise ArithmeticError("the sample's stress does not peak")
+    for _ in range(2):
+        if len(states) < 3 or max(states, key=lambda st: st[2]) is states[0]:
+            break  # the peak lies at the start (the quantile point) or is not bracketed
+        (t0, _, f0), (t1, z1, f1), (t2, _, f2) = sorted(
+            sorted(states, key=lambda st: -st[2])[:3], key=lambda st: st[0]
+        )
+        den = (t1 - t0) * (f1 - f2) - (t1 - t2) * (f1 - f0)
+        if den == 0.0:
+            break
+        tv = t1 - 0.5 * ((t1 - t0) ** 2 * (f1 - f2) - (t1 - t2) ** 2 * (f1 - f0)) / den
+        if not t0 < tv < t2:
+            break
+        try:
+            zv = solve(tv, z1 * (tv / t1))
+        except ArithmeticError:
+            break
+        states.append((tv, zv, stress(tv, zv)))
+    return float(max(st[2] for st in states))
 
 
 def fracture_energy_ratio(sample: Sample, n: float, axis: int = 1) -> float:
@@ -541,7 +632,20 @@ def sample_constants(
     )
 
 
+_SOURCES = ("homogenisation.py", "calibration.py", "pair_laws.py", "many_body.py", "particles.py")
+"""The modules the samples' constants depend on: the key of :func:`pldem.cache.persistent`."""
+
+
+def _encode_constants(consts: tuple[SampleConstants, ...]) -> list[dict]:
+    return [{**c.__dict__, "voigt": c.voigt.tolist()} for c in consts]
+
+
+def _decode_constants(data: list[dict]) -> tuple[SampleConstants, ...]:
+    return tuple(SampleConstants(**{**d, "voigt": np.array(d["voigt"])}) for d in data)
+
+
 @lru_cache(maxsize=64)
+@persistent(_SOURCES, _encode_constants, _decode_constants)
 def _mean_constants(
     arrangement: str, disorder: float, horizon: float, n: float, axis: int, dim: int,
     seeds: tuple[int, ...], cells: int, modulus_ratio: float = 0.0, reference_weight: float = 1.0,
@@ -619,12 +723,17 @@ def calibrate_irregular(
     cells: int | None = None,
     poisson_ratio: float | None = None,
     plane: str = "stress",
+    fracture_energy: float | None = None,
+    softening: str = "exponential",
 ) -> Calibration:
     """Fit ``K0`` to ``E`` and the critical strain to ``f_t`` on periodic samples.
 
     With ``poisson_ratio``, the many-body term of Eq. 8 joins the pairs: its
     ``kappa / K0`` is fitted first to the samples' mean Poisson ratio, then
-    ``K0`` to ``E`` and the critical strain to ``f_t`` with the term.
+    ``K0`` to ``E`` and the critical strain to ``f_t`` with the term.  With
+    ``fracture_energy`` the bonds soften past their peak (``softening``) and
+    the tail is fitted so that the samples' bonds cut per area dissipate
+    ``G_f`` (:func:`_softening_tail`); ``f_t`` is then the samples' peak stress.
 
     Parameters
     ----------
@@ -649,6 +758,11 @@ def calibrate_irregular(
         keeps the set's own (pairs alone).
     plane : {"stress", "strain"}
         As in :func:`pldem.calibration.calibrate`.
+    fracture_energy : float, optional
+        ``G_f`` (N/mm); None: brittle bonds (Eq. 11 to ``s_d``).
+    softening : str
+        The branch past the peak with ``fracture_energy``
+        (:data:`pldem.pair_laws.SOFTENING_SHAPES`).
 
     Returns
     -------
@@ -696,6 +810,18 @@ def calibrate_irregular(
             f"stiffness K0 = {K0:.3g} N/mm outside {SCALE_RANGE[0]:g}..{SCALE_RANGE[1]:g}"
         )
     ec = tensile_strength / (K0 * P1)
+    tail = 0.0
+    if fracture_energy is not None:
+        g = float(np.mean([c.fracture_ratio for c in consts])) * spacing * scale
+        peak_of = partial(
+            _mean_peak_ratio, arrangement, float(disorder), float(horizon), float(n), int(axis),
+            dim, tuple(seeds[:PEAK_SEEDS]), int(cells), ratio, W_ref, softening,
+        )  # fmt: skip
+        P0 = float(np.mean([c.strength_ratio for c in consts[:PEAK_SEEDS]]))
+        tail, ec = _softening_tail(
+            tensile_strength, fracture_energy, g, K0, float(n), softening,
+            lambda t: P1 * peak_of(t) / P0 if t > 0.0 else P1, spacing, youngs_modulus,
+        )  # fmt: skip
     check_peak_strain(ec, tensile_strength, youngs_modulus, n)
     if not ec >= MIN_CRITICAL_STRAIN:
         raise ValueError(
@@ -704,7 +830,7 @@ def calibrate_irregular(
         )
     shear = V[-1, -1]
     zener = 2.0 * shear / (V[0, 0] - V[0, 1]) if abs(V[0, 0] - V[0, 1]) > 0 else np.inf
-    return peak_calibration(
+    cal = peak_calibration(
         K0, ec, n, youngs_modulus, tensile_strength, arrangement, spacing, horizon, axis,
         thickness,
         poisson_ratio=nu,
@@ -717,7 +843,91 @@ def calibrate_irregular(
         dim=int(dim),
         volumetric_modulus=float(ratio * K0 * scale),
         reference_weight=float(W_ref * spacing**2) if ratio else 0.0,
+        softening=softening if fracture_energy is not None else "none",
+        tail=float(tail),
     )  # fmt: skip
+    if cal.final_strain > MAX_FINAL_STRAIN:
+        # the final strain grows about like 1 / spacing (G_d is proportional to it)
+        raise ValueError(
+            f"spacing {spacing:g} would make bonds stretch by {cal.final_strain:.3g} before "
+            f"breaking (at most {MAX_FINAL_STRAIN:g}: pairs are found in the reference "
+            f"state); use spacing > about {spacing * cal.final_strain / MAX_FINAL_STRAIN:.4g}"
+        )
+    return cal
+
+
+PEAK_SEEDS = 2
+"""Samples whose peak stress with softening bonds is measured (of the calibration's seeds).
+
+The peak over the quantile stress of :func:`uniaxial_strength` is a bulk ratio
+that the seeds share closely, and each peak costs a continuation past
+the quantile point; the quantile stress itself is the mean of every seed."""
+
+
+@lru_cache(maxsize=64)
+@persistent(_SOURCES)
+def _mean_peak_ratio(
+    arrangement: str, disorder: float, horizon: float, n: float, axis: int, dim: int,
+    seeds: tuple[int, ...], cells: int, modulus_ratio: float, reference_weight: float,
+    softening: str, tail: float,
+) -> float:  # fmt: skip
+    """Mean ``f_t / (K0 ec)`` of the samples of ``seeds`` with the softening branch ``tail``."""
+    ratios = []
+    for seed in seeds:
+        s = _unit_sample(arrangement, seed, disorder, horizon, dim, cells)
+        term = sample_term(s, modulus_ratio, reference_weight)
+        ratios.append(uniaxial_strength(s, 1.0, 1e-4, n, axis, term, softening, tail) / 1e-4)
+    return float(np.mean(ratios))
+
+
+def _softening_tail(
+    ft: float, Gf: float, g: float, K0: float, n: float, softening: str,
+    strength_ratio: Callable[[float], float], spacing: float, youngs_modulus: float,
+) -> tuple[float, float]:  # fmt: skip
+    """The tail ``tau`` and critical strain ``ec`` that honour ``f_t`` and ``G_f`` together.
+
+    As for the lattices (:func:`pldem.calibration.calibrate_softening`, docs/model.md
+    section 4): a bond's work to ``s_f`` is ``gamma(tau)`` times its work to ``s_d``,
+    so a crack costs ``G = gamma(tau) g K0 ec^2`` with ``g`` the samples' brittle
+    ``G_c / (K0 ec^2)`` at this spacing, and ``ec = f_t / (K0 P(tau))`` with
+    ``P = strength_ratio(tau)`` (MPa per N/mm at this spacing; ``tau = 0``: brittle).  The root of
+    ``tau = gamma^-1(G_f K0 P(tau)^2 / (g f_t^2))`` by secant iterations on the
+    fixed point (``P`` changes by a few per cent over the whole range of ``tau``).
+    """
+    l_ch = youngs_modulus * Gf / ft**2
+
+    def tail_for(P: float) -> float:
+        return tail_for_work_ratio(softening, Gf * K0 * P**2 / (g * ft**2), n)
+
+    P_brittle = strength_ratio(0.0)
+    G_d = g * ft**2 / (K0 * P_brittle**2)
+    if Gf <= G_d:
+        raise ValueError(too_brittle_message(Gf, G_d, ft, spacing, l_ch))
+
+    def residual(tau: float) -> float:
+        tau_next = tail_for(strength_ratio(tau))
+        if not np.isfinite(tau_next):
+            raise ValueError(
+                f"fracture_energy {Gf:g} is beyond what the {softening} branch carries at "
+                f"spacing {spacing:g} (l_ch = {l_ch:.4g}); use a coarser spacing or "
+                "softening = 'linear'"
+            )
+        return tau_next - tau
+
+    t0 = tail_for(P_brittle)
+    if not np.isfinite(t0):
+        residual(0.0)  # raises
+    f0 = residual(t0)
+    t1 = t0 + f0
+    f1 = residual(t1)
+    for _ in range(20):
+        if abs(f1) <= 1e-6 * t1 or f1 == f0:
+            break
+        t0, t1, f0 = t1, t1 - f1 * (t1 - t0) / (f1 - f0), f1
+        f1 = residual(t1)
+    else:
+        raise ArithmeticError("no softening tail honours tensile_strength and fracture_energy")
+    return float(t1), float(ft / (K0 * strength_ratio(t1)))
 
 
 def irregular_fracture_ratio(cal: Calibration, thickness: float, axis: int) -> float:
@@ -774,5 +984,7 @@ def measure(cal: Calibration, seed: int, dim: int = 2, cells: int = SAMPLE_CELLS
     other = (cal.axis + 1) % s.dim
     E = 1.0 / S[cal.axis, cal.axis]
     nu = -S[cal.axis, other] / S[cal.axis, cal.axis]
-    ft = uniaxial_strength(s, cal.K0, cal.critical_strain, cal.n, cal.axis, term)
+    ft = uniaxial_strength(
+        s, cal.K0, cal.critical_strain, cal.n, cal.axis, term, cal.softening, cal.tail
+    )
     return Measurement(float(E), float(nu), float(ft))

@@ -469,11 +469,11 @@ class LoadHistoryRunner:
             return state
         new = state.copy()
         new.intact[idx] = False
-        new.dissipated += share.pair_total(resp.energy, spent)
+        new.dissipated += share.pair_total(resp.bond_energy, spent)
         local = share.pair_index(idx)
         local = local[local >= 0]
         energy = resp.energy.copy()
-        energy[local] = 0.0
+        energy[local] -= resp.bond_energy[local]  # the many-body term's shares stay
         new.response = replace(resp, energy=energy)
         new.fragment, new.active = find_fragments(self.reference, new.intact)
         pairs = self.reference.pairs
@@ -586,7 +586,7 @@ class LoadHistoryRunner:
         assert resp is not None
         trial = state.copy()
         e_before = share.pair_total(resp.energy)
-        removed_energy = share.pair_total(resp.energy, local)
+        removed_energy = share.pair_total(resp.bond_energy, local)
         trial.intact[idx] = False
         trial.dissipated += removed_energy
         trial.fragment, trial.active = find_fragments(self.reference, trial.intact)

@@ -147,10 +147,6 @@ def build_model(
     layout = dof_layout(constraints, particles.count, particles.dim)
     volumetric = None
     if volumetric_modulus != 0.0:
-        if law.softening != "none" or law.history:
-            raise ValueError(
-                "the many-body term is defined for the brittle bond law (softening none)"
-            )
         volumetric = build_volumetric(
             particles.volumes, pairs.i, pairs.j, L, pairs.bonded, volumetric_modulus,
             reference_weight,

@@ -271,6 +271,36 @@ def tail_for_work_ratio(softening: str, ratio: float, n: float) -> float:
     raise ValueError(f"softening must be one of {SOFTENING_SHAPES[1:]}, got {softening!r}")
 
 
+def _envelope(
+    x: Array, R: Array, K0: float, n: float, softening: str, tail: float
+) -> tuple[Array, Array, Array]:
+    """The loading envelope past the peak (``x >= x_d``), each [m].
+
+    Force (N), stiffness (N/mm) and work from ``R`` (N mm) of the branch
+    ``softening`` with tail ``tail``.
+    """
+    xd = peak_ratio(n) - 1.0
+    Fd = peak_force_coefficient(n) * K0 * R
+    Wd = peak_work_coefficient(n) * K0 * R * R
+    y = x - xd
+    inside = y < tail
+    if softening == "linear":
+        g = np.where(inside, 1.0 - y / tail, 0.0)
+        dg = np.where(inside, -1.0 / tail, 0.0)
+        G = np.where(inside, y - 0.5 * y * y / tail, 0.5 * tail)
+        return Fd * g, Fd * dg / R, Wd + Fd * R * G
+    if softening == "exponential":
+        b = EXPONENTIAL_DECAYS
+        ell, floor, norm = tail / b, np.exp(-b), 1.0 - np.exp(-b)
+        yy = np.minimum(y, tail)
+        ex = np.exp(-yy / ell)
+        g = np.where(inside, (ex - floor) / norm, 0.0)
+        dg = np.where(inside, -ex / (ell * norm), 0.0)
+        G = (ell * (1.0 - ex) - yy * floor) / norm
+        return Fd * g, Fd * dg / R, Wd + Fd * R * G
+    return lj_response(R * (1.0 + x), R, K0, n)
+
+
 def cohesive_response(
     s: ArrayLike,
     R: ArrayLike,
@@ -325,30 +355,8 @@ def cohesive_response(
     else:
         kap = np.maximum(np.asarray(max_elongation, dtype=float) / R, xd)
 
-    def envelope(xx: Array) -> tuple[Array, Array, Array]:
-        """Envelope past the peak: force, stiffness, work from R (for xx >= xd)."""
-        y = xx - xd
-        if softening == "linear":
-            inside = y < tail
-            g = np.where(inside, 1.0 - y / tail, 0.0)
-            dg = np.where(inside, -1.0 / tail, 0.0)
-            G = np.where(inside, y - 0.5 * y * y / tail, 0.5 * tail)
-            return Fd * g, Fd * dg / R, Wd + Fd * R * G
-        if softening == "exponential":
-            b = EXPONENTIAL_DECAYS
-            ell, floor, norm = tail / b, np.exp(-b), 1.0 - np.exp(-b)
-            yy = np.minimum(y, tail)
-            ex = np.exp(-yy / ell)
-            inside = y < tail
-            g = np.where(inside, (ex - floor) / norm, 0.0)
-            dg = np.where(inside, -ex / (ell * norm), 0.0)
-            G = (ell * (1.0 - ex) - yy * floor) / norm
-            return Fd * g, Fd * dg / R, Wd + Fd * R * G
-        Fl, Kl, Wl = lj_response(R * (1.0 + xx), R, K0, n)
-        return Fl, Kl, Wl
-
-    F_env, K_env, W_env = envelope(np.maximum(x, xd))
-    F_kap, _, W_kap = envelope(kap)
+    F_env, K_env, W_env = _envelope(np.maximum(x, xd), R, K0, n, softening, tail)
+    F_kap, _, W_kap = _envelope(kap, R, K0, n, softening, tail)
     keep = F_kap * xd / (Fd * kap)  # 1 - d(kappa)
     beyond = x > xd  # the secant continuation of the elastic law
     F_e = np.where(beyond, Fd * x / xd, F)
@@ -363,6 +371,51 @@ def cohesive_response(
     K_out = np.where(loading, K_env, np.where(unloading, keep * K_e, K))
     W_out = np.where(loading, keep * W_e_kap + W_env - W_kap, np.where(unloading, keep * W_e, W))
     return F_out, K_out, W_out
+
+
+def dilatation_force(
+    s: ArrayLike,
+    R: ArrayLike,
+    K0: float,
+    n: float,
+    softening: str = "none",
+    tail: float = 0.0,
+    stretch: ArrayLike | None = None,
+) -> tuple[Array, Array, Array]:
+    """The force the many-body term measures a bond by, with its two ``s``-derivatives, [m].
+
+    Eq. 11 up to the peak ``s_d``, where its stiffness is zero.  A branch that
+    ends at zero force at ``s_f`` (``"linear"``, ``"exponential"``) is followed
+    by a smooth step down, ``F_d (1 - 3 u^2 + 2 u^3)`` with ``u = (s - s_d) /
+    (s_f - s_d)``, zero past ``s_f``; Eq. 11 itself otherwise (``"none"``,
+    ``"lennard_jones"``).  Units N, N/mm, N/mm^2.
+
+    Why not the bond's own force: the term's tension on a bond is proportional
+    to the measured force's slope (:mod:`pldem.many_body`), and the softening
+    branches start with a kink at ``s_d`` (the slope jumps from 0), so that
+    tension would jump there and Newton could not converge with a bond at its
+    peak; a damaged bond's secant has a kink where it rejoins its envelope.
+    The smooth step has a continuous slope at ``s_d`` and at ``s_f``, so the
+    term's forces are continuous and vanish, with the bond's, at ``s_f``: a
+    spent bond leaves without a jump, and the term dissipates nothing.  It
+    depends on the bond's length alone (no damage): the term stays elastic.
+    """
+    s = np.asarray(s, dtype=float)
+    R = np.broadcast_to(np.asarray(R, dtype=float), s.shape)
+    F, K, _ = lj_response(s, R, K0, n, None if stretch is None else np.asarray(stretch, float))
+    dK = lj_stiffness_derivative(s, R, K0, n)
+    if softening not in ("linear", "exponential"):
+        return F, K, dK
+    x = (s - R if stretch is None else np.asarray(stretch, dtype=float)) / R
+    u = np.clip((x - (peak_ratio(n) - 1.0)) / tail, 0.0, 1.0)
+    Fd = peak_force_coefficient(n) * K0 * R
+    past = u > 0.0
+    width = tail * R  # s_f - s_d (mm)
+    return (
+        np.where(past, Fd * (1.0 - u * u * (3.0 - 2.0 * u)), F),
+        np.where(past, Fd * 6.0 * u * (u - 1.0) / width, K),
+        np.where(past, np.where(u < 1.0, Fd * (12.0 * u - 6.0) / width**2, 0.0), dK),
+    )
 
 
 @dataclass(frozen=True)

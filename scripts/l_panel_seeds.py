@@ -1,13 +1,13 @@
 """Winkler's L-panel with Poisson's ratio 0.18 on irregular particle sets: three seeds.
 
-Runs ``cases/validation/winkler_l_panel_irregular.toml`` (brittle bonds, many-body term,
-perturbed square set) for each seed, draws the broken bonds of every seed over one
-outline of the panel and their load-displacement curves against the measured series A
-curve, and prints one row per seed: the peak load and its displacement, the bonds
+Runs ``cases/validation/winkler_l_panel_irregular.toml`` (softening bonds with f_t and
+G_f, many-body term, perturbed square set) for each seed, draws the broken bonds of
+every seed over one outline of the panel and their load-displacement curves against the
+measured series A curve, and prints one row per seed: the peak load and its displacement, the bonds
 broken, where the crack meets the left edge and the run time.
 
-    PYTHONPATH=. python3 scripts/l_panel_seeds.py                # seeds 1 2 3, 5 mm
-    PYTHONPATH=. python3 scripts/l_panel_seeds.py --spacing 10   # the coarse variant
+    PYTHONPATH=. python3 scripts/l_panel_seeds.py --stop-below 0  # seeds 1 2 3, 10 mm, to 1 mm
+    PYTHONPATH=. python3 scripts/l_panel_seeds.py --spacing 5     # the finer set
 
 Each seed's results are also kept in ``--results`` (an ``.npz`` per seed), and
 ``--plot-only`` redraws the picture from them without running.
@@ -116,7 +116,7 @@ def run_seed(text: str, seed: int, stop_below: float = 0.0, verbose: bool = Fals
     """Run the case ``text`` in this process (no output directory is written).
 
     ``stop_below`` > 0 ends the run after the peak once the load has fallen below that
-    fraction of it (the brittle panel is then cut through; the rest of the curve is
+    fraction of it (a brittle panel is then cut through; the rest of the curve is
     the contact of the crack faces).
     """
     from pldem.case import build_setup, parse_case
@@ -214,7 +214,7 @@ def plot(results: list[SeedResult], image: Path, measured: Path = MEASURED) -> N
     bx.set_ylim(0, None)
     bx.set_xlabel("load-point displacement (mm)")
     bx.set_ylabel("load (kN)")
-    bx.set_title("Brittle bonds (no G_f): load-displacement")
+    bx.set_title("f_t, G_f and nu = 0.18: load-displacement")
     bx.legend(fontsize=8)
     bx.grid(alpha=0.3)
     fig.tight_layout()

@@ -224,8 +224,9 @@ def test_calibrate_command_reports_the_homogenisation(capsys):
     data = json.loads(capsys.readouterr().out)
     assert data["method"] == "homogenisation" and data["samples"] == len(CALIBRATION_SEEDS)
     assert data["youngs_modulus"] == pytest.approx(E) and 0.30 < data["poisson_ratio"] < 0.36
-    assert calibrate_cli.main(argv[:-1] + ["--Gc", "0.1"]) == 2
-    assert "--Gc" in capsys.readouterr().err
+    bare = ["--E", "2e4", "--Gc", "0.1", "--lattice", "poisson_disc"]  # no --ft
+    assert calibrate_cli.main(bare) == 2
+    assert "--Gc alone is not calibrated" in capsys.readouterr().err
 
 
 # -- the many-body term of Eq. 8 on irregular sets ----------------------------------------------
@@ -301,3 +302,83 @@ def test_the_term_on_an_irregular_set_builds_from_the_case():
         term.stiffness[W_bulk], term.modulus * V[W_bulk] / term.normaliser[W_bulk] ** 2
     )
     assert 0.2 < W_bulk.mean() < 0.8
+
+
+# -- bonds with strength and fracture energy on irregular sets -----------------------------------
+GF = 0.05  # N/mm: l_ch = E G_f / f_t^2 = 40 mm, 40 spacings
+
+
+@pytest.mark.parametrize("nu", [None, 0.18])
+def test_softening_calibration_holds_on_seeds_it_never_saw(nu):
+    """f_t and G_f together (and nu with the term): the samples' bonds cut per area
+    dissipate G_f, and E, nu and the peak stress of fresh samples are within 3 %."""
+    from pldem.calibration import fracture_properties
+
+    cal = calibrate_irregular(E, FT, "perturbed_square", 1.0, disorder=0.3, poisson_ratio=nu,
+                              fracture_energy=GF, softening="exponential")  # fmt: skip
+    assert cal.softening == "exponential" and cal.tail > 0
+    assert fracture_properties(cal).fracture_energy == pytest.approx(GF, rel=1e-6)
+    for seed in UNSEEN if nu is None else UNSEEN[:2]:
+        m = measure(cal, seed)
+        print(nu, seed, m)
+        assert m.youngs_modulus == pytest.approx(E, rel=0.03), seed
+        assert m.tensile_strength == pytest.approx(FT, rel=0.03), seed
+        if nu is not None:
+            assert m.poisson_ratio == pytest.approx(nu, rel=0.03), seed
+
+
+def test_softening_sample_peaks_above_its_quantile_stress_and_is_resolved(monkeypatch):
+    """With softening bonds the strength is the sample's peak stress, past the 1 % point
+    (bonds past s_d keep part of their force), and the peak search's 2 % steps with its
+    parabola resolve it to 1e-4 of a search with steps four times finer."""
+    import pldem.homogenisation as h
+
+    s = periodic_sample("perturbed_square", 0, 0.3, cells=16)
+    quantile = h.uniaxial_strength(s, 1.0, 1e-4, 2.0, 0)
+    peak = h.uniaxial_strength(s, 1.0, 1e-4, 2.0, 0, None, "exponential", 10.0)
+    assert 1.05 * quantile < peak < 1.3 * quantile
+    monkeypatch.setattr(h, "PEAK_STEP", h.PEAK_STEP / 4)
+    fine = h.uniaxial_strength(s, 1.0, 1e-4, 2.0, 0, None, "exponential", 10.0)
+    assert peak == pytest.approx(fine, rel=1e-4)
+
+
+def _irregular_strip(spacing, seed, W=40.0, lig=20.0, rows=6):
+    """The double-edge-notched strip of tests/test_softening.py on a perturbed square set:
+    ligament ``lig`` between notch tips inside the set, grips ``rows`` spacings apart."""
+    from pldem import DirichletSet, LennardJonesLaw, build_model, find_pairs
+
+    grip = 2.5 * spacing
+    H = 2 * grip + (rows + 1) * spacing
+    particles = perturbed_lattice("square", (0.0, 0.0), (W, H), spacing, 0.3, seed=seed)
+    y_c, c1 = 0.5 * H, 0.5 * (W - lig)
+    cracks = [np.array([[-1.0, y_c], [c1, y_c]]), np.array([[c1 + lig, y_c], [W + 1.0, y_c]])]
+    cal = calibrate_irregular(E, FT, "perturbed_square", spacing, axis=1, disorder=0.3,
+                              fracture_energy=GF, softening="exponential")  # fmt: skip
+    law = LennardJonesLaw(cal.K0, cal.n, cal.critical_strain, 3.0, cal.softening, cal.tail)
+    x, y = particles.positions.T
+    bottom, top = np.flatnonzero(y < grip), np.flatnonzero(y > H - grip)
+    sets = [
+        DirichletSet("bottom", bottom, (1,), (0.0,)),
+        DirichletSet("pin", [bottom[np.argmin(x[bottom])]], (0,), (0.0,)),
+        DirichletSet("top", top, (1,), (1.0,)),
+    ]
+    return build_model(particles, find_pairs(particles, 5.0, cracks), law, sets), cal
+
+
+@pytest.mark.parametrize(
+    ("spacing", "seed", "measured"), [(1.0, 1, 1.067), (1.0, 2, 1.209), (0.625, 1, 1.028),
+                                      (0.625, 2, 1.348)],
+)  # fmt: skip
+def test_irregular_strip_dissipates_as_documented(spacing, seed, measured):
+    """Pulled apart, the strip on an irregular set dissipates G_f per ligament area times
+    the factor docs/model.md section 11 reports (to 1 %): more than G_f, by 3 to 35 %
+    with the seed, because the crack is rough and bonds beside it soften too."""
+    from pldem import LoadHistoryRunner
+
+    model, cal = _irregular_strip(spacing, seed)
+    final = 4.0 * cal.final_strain * 2.5 * spacing
+    runner = LoadHistoryRunner(model, np.linspace(0, final, 301)[1:], "cholmod")
+    hist = runner.run()
+    assert not runner.stopped_reason
+    assert abs(hist[-1].reaction) < 6e-3 * max(abs(h.reaction) for h in hist)  # separated
+    assert hist[-1].dissipated / (GF * 20.0) == pytest.approx(measured, rel=0.01)

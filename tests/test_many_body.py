@@ -8,6 +8,7 @@ from _poisson_block import case_text, measure
 from _runs import coarse_case_text
 
 from pldem import LennardJonesLaw, build_model, find_pairs, lattice_box
+from pldem import pair_laws as pl
 from pldem.assembly import (
     TangentPattern,
     apply_tangent,
@@ -255,3 +256,42 @@ def test_compressed_bonds_keep_the_tangent_positive_definite():
     np.testing.assert_array_equal(F, [-2.0, 0.0, 0.8])
     np.testing.assert_array_equal(K, [10.0, 10.0, 7.0])
     np.testing.assert_array_equal(dK, [0.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("softening", ["linear", "exponential"])
+@pytest.mark.parametrize("damaged", [False, True])
+def test_tangent_with_softening_bonds_matches_finite_differences(softening, damaged):
+    """Bonds past their peak (and damaged ones, unloading along their secant) in the term:
+    it measures the dilatation by the softening force, so it needs that law's dK/ds."""
+    particles = perturbed_lattice("square", (0.0, 0.0), (4.0, 3.0), 1.0, 0.3, seed=4)
+    law = LennardJonesLaw(K0=1000.0, n=2.0, critical_strain=0.01, softening=softening, tail=0.4)
+    pairs = find_pairs(particles, 5.0)
+    model = build_model(particles, pairs, law, [], volumetric_modulus=-2.0e4,
+                        reference_weight=30.0)  # fmt: skip
+    rng = np.random.default_rng(7)
+    u = rng.normal(scale=0.01, size=particles.positions.shape)
+    intact = pairs.bonded.copy()
+    intact[rng.random(intact.size) < 0.1] = False
+    resp0 = pair_response(model, u, intact, clip=False)
+    e0 = resp0.s - model.constants.R
+    x = e0 / model.constants.R
+    past = intact & (x > pl.peak_ratio(2.0) - 1.0)
+    assert past.sum() >= 5  # the branch is exercised
+    hist = None
+    if damaged:  # a history above the present stretch for some bonds: they unload
+        hist = np.where(rng.random(x.size) < 0.5, 1.3 * np.abs(e0), 0.0)
+    resp = pair_response(model, u, intact, clip=False, max_elongation=hist)
+    A = _dense_tangent(model, resp)
+    n = model.n_dofs
+    h = 1e-8
+    fd = np.empty((n, n))
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        fp = internal_force(model, pair_response(model, u + e.reshape(u.shape), intact,
+                                                 max_elongation=hist))  # fmt: skip
+        fm = internal_force(model, pair_response(model, u - e.reshape(u.shape), intact,
+                                                 max_elongation=hist))  # fmt: skip
+        fd[:, k] = (fp - fm) / (2 * h)
+    assert np.linalg.norm(A - fd) / np.linalg.norm(fd) < 1e-6
+    np.testing.assert_allclose(A, A.T, atol=1e-10 * np.abs(A).max())

@@ -210,23 +210,37 @@ def test_calibration_honours_both_strength_and_fracture_energy(shape, spacing):
     assert brittle.fracture_energy < Gf
 
 
-@pytest.mark.parametrize("shape", ["linear", "exponential"])
-@pytest.mark.parametrize("E", [2.0e4, 2.0e5])
-def test_uniform_lattice_fails_at_ft(shape, E):
+@pytest.mark.parametrize(
+    ("shape", "E", "poisson"),
+    [
+        ("linear", 2.0e4, None),
+        ("linear", 2.0e5, None),
+        ("exponential", 2.0e4, None),
+        ("exponential", 2.0e5, None),
+        ("exponential", 2.0e4, 0.18),  # with the many-body term of Eq. 8
+        ("linear", 2.0e4, 0.4),
+    ],
+)
+def test_uniform_lattice_fails_at_ft(shape, E, poisson):
     """The assembled model, strained uniformly with zero lateral stress, peaks at f_t.
 
     The calibration's lattice sums linearise the kinematics (bond strain L p.eps.p, the
     reference geometry in the virial); the model does not.  The difference is of the order
     of the strain: at E = 2e4 and 2e5 MPa (peak strains 9e-4 and 9e-5) it is 1.1e-3 and
-    1.1e-4.
+    1.1e-4.  With the many-body term the body is wider: the term couples the neighbours of
+    a neighbour, so the centre's stress needs two horizons of lattice around it.
     """
     ft, Gf = 5.0, 0.05 * 2.0e4 / E
-    cal = calibrate_softening(E, ft, Gf, "square", 1.0, 5.0, 2.0, 1.0, 1, shape)
+    cal = calibrate_softening(
+        E, ft, Gf, "square", 1.0, 5.0, 2.0, 1.0, 1, shape, poisson_ratio=poisson
+    )
     law = LennardJonesLaw(cal.K0, cal.n, cal.critical_strain, 3.0, cal.softening, cal.tail)
-    particles = lattice_box("square", (0.0, 0.0), (8.0, 8.0), 1.0)
-    model = build_model(particles, find_pairs(particles, 5.0), law, [])
+    side = 8.0 if poisson is None else 12.0
+    particles = lattice_box("square", (0.0, 0.0), (side, side), 1.0)
+    model = build_model(particles, find_pairs(particles, 5.0), law, [],
+                        volumetric_modulus=cal.volumetric_modulus)  # fmt: skip
     X = particles.positions
-    centre = int(np.argmin(np.linalg.norm(X - 4.0, axis=1)))  # a full neighbourhood
+    centre = int(np.argmin(np.linalg.norm(X - side / 2, axis=1)))  # a full neighbourhood
     intact = model.pairs.bonded.copy()
 
     def stress(eps_y, eps_x):
@@ -298,17 +312,23 @@ def test_single_bond_work_to_s_f_equals_the_calibrated_value(shape):
     assert cal.peak_force_nearest * (1 - 1e-3) < F.max() <= cal.peak_force_nearest * (1 + 1e-12)
 
 
-def _dent(spacing, E=2.0e4, ft=5.0, Gf=0.0125, W=40.0, lig=20.0, rows=10, shape="exponential"):
+def _dent(
+    spacing, E=2.0e4, ft=5.0, Gf=0.0125, W=40.0, lig=20.0, rows=10, shape="exponential",
+    poisson=None,
+):  # fmt: skip
     """Double-edge-notched strip: ligament ``lig`` between the notch tips, which lie inside
     the lattice (no free edge on the ligament, so its crossing bonds have the bulk density);
-    rollers on horizon-thick grips ``rows`` spacings apart."""
+    rollers on horizon-thick grips ``rows`` spacings apart; ``poisson``: the many-body term
+    fitted to it."""
     grip = 2.5 * spacing
     H = 2 * grip + (rows + 1) * spacing
     particles = lattice_box("square", (0.0, 0.0), (W, H), spacing)
     y_c = (round(0.5 * H / spacing) - 0.5) * spacing  # the plane between two rows, mid-height
     c1 = 0.5 * (W - lig) + 0.1 * spacing  # tips off the crossing points of every bond family
     cracks = [np.array([[-1.0, y_c], [c1, y_c]]), np.array([[c1 + lig, y_c], [W + 1.0, y_c]])]
-    cal = calibrate_softening(E, ft, Gf, "square", spacing, 5.0, 2.0, 1.0, 1, shape)
+    cal = calibrate_softening(
+        E, ft, Gf, "square", spacing, 5.0, 2.0, 1.0, 1, shape, poisson_ratio=poisson
+    )
     law = LennardJonesLaw(cal.K0, cal.n, cal.critical_strain, 3.0, cal.softening, cal.tail)
     x, y = particles.positions.T
     bottom = np.flatnonzero(y < grip * (1 + 1e-9))
@@ -318,7 +338,8 @@ def _dent(spacing, E=2.0e4, ft=5.0, Gf=0.0125, W=40.0, lig=20.0, rows=10, shape=
         DirichletSet("pin", [bottom[np.argmin(x[bottom])]], (0,), (0.0,)),
         DirichletSet("top", top, (1,), (1.0,)),
     ]
-    model = build_model(particles, find_pairs(particles, 5.0, cracks), law, sets)
+    pairs = find_pairs(particles, 5.0, cracks)
+    model = build_model(particles, pairs, law, sets, volumetric_modulus=cal.volumetric_modulus)
     return model, cal
 
 
@@ -341,10 +362,39 @@ def test_strip_in_tension_dissipates_gf_per_crack_area(spacing):
     assert hist[-1].dissipated == pytest.approx(0.0125 * 20.0 * 1.0, rel=0.02)
 
 
-def test_energy_balance_closes_through_softening():
+@pytest.mark.parametrize(
+    ("spacing", "poisson", "measured"),
+    [
+        (1.0, 0.18, 1.173),
+        (0.8, 0.18, 1.004),
+        (0.625, 0.18, 1.008),
+        (0.5, 0.18, 1.156),
+        (1.0, 0.4, 1.030),
+        (1.0, 0.3, 1.031),
+        (0.625, 0.3, 1.006),
+        (0.8, 0.0, 1.005),
+    ],  # fmt: skip
+)
+def test_strip_with_the_term_dissipates_as_documented(spacing, poisson, measured):
+    """The strip above with the many-body term: the dissipation per ligament area over
+    G_f that docs/model.md section 10 reports (within 1 %): G_f where the crack stays one
+    row of bonds wide, up to 17 % more where the negative term widens it."""
+    model, cal = _dent(spacing, rows=6, poisson=poisson)
+    final = 4.0 * cal.final_strain * 2.5 * spacing
+    runner = LoadHistoryRunner(model, np.linspace(0, final, 301)[1:], "cholmod")
+    hist = runner.run()
+    assert not runner.stopped_reason
+    assert abs(hist[-1].reaction) < 2e-3 * max(abs(h.reaction) for h in hist)  # separated
+    assert hist[-1].dissipated / (0.0125 * 20.0) == pytest.approx(measured, rel=0.01)
+
+
+@pytest.mark.parametrize("poisson", [None, 0.18])
+def test_energy_balance_closes_through_softening(poisson):
     """W = E + D + released on a concrete strip: what is left is the trapezoidal rule's
-    error on the work, second order in the step, so nothing else leaks."""
-    model, cal = _dent(1.0, E=25850.0, ft=2.7, Gf=0.089, W=20.0, lig=10.0, rows=6)
+    error on the work, second order in the step, so nothing else leaks (with the
+    many-body term too)."""
+    model, cal = _dent(1.0, E=25850.0, ft=2.7, Gf=0.089, W=20.0, lig=10.0, rows=6,
+                       poisson=poisson)  # fmt: skip
     final = 3.0 * cal.final_strain * 2.5
     errors = []
     for steps in (200, 400, 800):

@@ -182,30 +182,37 @@ def _seeds_script():
 
 
 def test_l_panel_irregular_case_builds_with_the_many_body_term():
-    """The shipped brittle case: many-body term on, nu = 0.18, regions select particles."""
+    """The shipped case: many-body term on, nu = 0.18, f_t and G_f honoured by softening
+    bonds, regions select particles."""
+    from pldem.calibration import fracture_properties
+
     setup = build_setup(load_case(CASES / "winkler_l_panel_irregular.toml"))
     assert setup.model.volumetric is not None
-    assert setup.calibration.poisson_ratio == pytest.approx(0.18, abs=1e-3)
+    cal = setup.calibration
+    assert cal.poisson_ratio == pytest.approx(0.18, abs=1e-3)
+    assert cal.softening == "exponential" and setup.model.law.history
+    assert fracture_properties(cal).fracture_energy == pytest.approx(0.089, rel=1e-6)
     sets = {s.name: s.indices.size for s in setup.model.constraints}
     # 26 columns x 3 rows below y = 25; under the plate two rows, the face row half empty
     assert sets["base"] > 60 and 4 <= sets["load"] <= 6
 
 
 @pytest.mark.slow
-def test_l_panel_irregular_coarse_crack_path():
-    """Brittle L-panel, nu = 0.18, perturbed square set (seed 1) at 10 mm: the crack
-    starts at the re-entrant corner and crosses the leg to the left edge (docs/validation.md,
-    "L-panel with Poisson's ratio 0.18 on irregular sets").  About 2.5 CPU minutes."""
+def test_l_panel_irregular_crack_path_and_peak():
+    """The shipped case (nu = 0.18, f_t and G_f, perturbed square set of seed 1, 10 mm):
+    the numbers of docs/validation.md, "L-panel with Poisson's ratio 0.18 on irregular
+    sets".  The crack starts at the re-entrant corner and runs across the leg towards the
+    left edge, rising; the load has fallen to about 5 % of its peak at 1 mm.  A few CPU
+    minutes (the calibration's samples, then 200 steps)."""
     script = _seeds_script()
-    text = script.case_text(seed=1, spacing=10, steps=50, displacement=0.5)
-    r = script.run_seed(text, seed=1, stop_below=0.03)
+    r = script.run_seed(script.case_text(seed=1), seed=1)
     assert not r.stopped, r.stopped
+    peak, at = r.peak()
+    assert peak == pytest.approx(8433.0, rel=0.01) and at == pytest.approx(0.165)
+    assert r.reaction[-1] < 0.06 * peak
     mid = r.midpoints
     # the first bond to break is at the corner (250, 250): within two spacings
     assert np.hypot(*(mid[0] - np.array([250.0, 250.0]))) < 20.0
-    # the crack crosses the leg: broken bonds within 30 mm of the left edge, above the
-    # clamped base and near the corner's level (the measured crack curves slightly up)
-    left = mid[mid[:, 0] < 30.0]
-    assert left.size and np.all((200.0 < left[:, 1]) & (left[:, 1] < 360.0))
-    peak, _ = r.peak()
-    assert r.reaction[-1] < 0.1 * peak  # the leg is cut: the load has gone
+    # broken bonds within 50 mm of the left edge, above the corner and below 360 mm
+    left = mid[mid[:, 0] < 50.0]
+    assert left.size and np.all((250.0 < left[:, 1]) & (left[:, 1] < 360.0))

@@ -84,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--lattice",
         default="square",
         help=f"one of {', '.join(ARRANGEMENTS + IRREGULAR_NAMES)} (the irregular sets are "
-        "calibrated by homogenisation on periodic samples, --ft only)",
+        "calibrated by homogenisation on periodic samples, with --ft)",
     )
     p.add_argument(
         "--disorder", type=float, default=0.3, help="disorder of a perturbed lattice (spacings)"
@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--poisson",
         type=float,
-        help="Poisson ratio to fit with the many-body term of Eq. 8 (0..0.45; with --ft alone)",
+        help="Poisson ratio to fit with the many-body term of Eq. 8 (0..0.45; with --ft)",
     )
     p.add_argument(
         "--plane",
@@ -127,9 +127,10 @@ def _check(args: argparse.Namespace) -> int:
             f"{', '.join(ARRANGEMENTS + IRREGULAR_NAMES)}"
         )
     if is_irregular(args.lattice):
-        if args.Gc is not None:
+        if args.Gc is not None and args.ft is None:
             raise UsageError(
-                f"--Gc is not calibrated for the irregular {args.lattice} set; give --ft only"
+                f"--Gc alone is not calibrated for the irregular {args.lattice} set; give --ft "
+                "(alone: brittle bonds; with --Gc: softening ones)"
             )
         if not (math.isfinite(args.disorder) and 0.0 <= args.disorder <= MAX_DISORDER):
             raise UsageError(f"--disorder must be in [0, {MAX_DISORDER}], got {args.disorder!r}")
@@ -139,8 +140,8 @@ def _check(args: argparse.Namespace) -> int:
         raise UsageError("give the breaking point: --ft (MPa) or --Gc (N/mm)")
     if args.nu is not None and not (math.isfinite(args.nu) and -1.0 < args.nu < 0.5):
         raise UsageError(f"--nu must be in (-1, 0.5), got {args.nu!r}")
-    if args.poisson is not None and (args.Gc is not None or args.ft is None):
-        raise UsageError("--poisson (the many-body term) is calibrated with --ft alone")
+    if args.poisson is not None and args.ft is None:
+        raise UsageError("--poisson (the many-body term) needs --ft (and --Gc for softening)")
     if args.plane not in ("stress", "strain"):
         raise UsageError(f"--plane {args.plane!r} unknown; choose stress or strain")
     if args.plane == "strain" and args.poisson is None:
@@ -165,7 +166,10 @@ def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[
         # the arguments every calibration takes after E and its strength
         lattice = (args.lattice, args.spacing, args.horizon, args.n, args.thickness, axis)
         if args.ft is not None and args.Gc is not None:
-            cal = calibrate_softening(args.E, args.ft, args.Gc, *lattice, args.softening)
+            cal = calibrate_softening(
+                args.E, args.ft, args.Gc, *lattice, args.softening,
+                poisson_ratio=args.poisson, plane=args.plane,
+            )  # fmt: skip
         elif args.ft is not None:
             cal = calibrate(args.E, args.ft, *lattice, args.poisson, args.plane)
         else:
@@ -201,15 +205,7 @@ def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[
     ]
     if cal.volumetric_modulus:
         rows.append(("kappa (many-body term, Eq. 8)", f"{cal.volumetric_modulus:.6g}", "MPa"))
-    if cal.softening == "none":
-        rows.append(("bonds break at", "s_d (peak, Eq. 13)", "brittle"))
-    else:
-        rows += [
-            ("softening branch", cal.softening, "past s_d, to s_f"),
-            ("tail (s_f - s_d) / R", f"{cal.tail:.6g}", ""),
-            ("bond strain at s_f", f"{cal.final_strain:.6g}", ""),
-            ("work to s_f / work to s_d", f"{work_ratio(cal.softening, cal.tail, cal.n):.6g}", ""),
-        ]
+    rows += _bond_rows(cal)
     warnings = []
     if args.nu is not None:
         lattice_nu = cal.poisson_ratio
@@ -240,6 +236,18 @@ def _pair_rows(cal: Calibration, neighbours: str) -> list[tuple[str, str, str]]:
     ]
 
 
+def _bond_rows(cal: Calibration) -> list[tuple[str, str, str]]:
+    """Where the bonds break: at the peak (brittle), or the softening branch to ``s_f``."""
+    if cal.softening == "none":
+        return [("bonds break at", "s_d (peak, Eq. 13)", "brittle")]
+    return [
+        ("softening branch", cal.softening, "past s_d, to s_f"),
+        ("tail (s_f - s_d) / R", f"{cal.tail:.6g}", ""),
+        ("bond strain at s_f", f"{cal.final_strain:.6g}", ""),
+        ("work to s_f / work to s_d", f"{work_ratio(cal.softening, cal.tail, cal.n):.6g}", ""),
+    ]
+
+
 def _poisson_row(
     cal: Calibration, args: argparse.Namespace, own: str, note: str
 ) -> tuple[str, str, str]:
@@ -259,9 +267,15 @@ def _compute_irregular(
     cal = calibrate_irregular(
         args.E, args.ft, args.lattice, args.spacing, args.horizon, args.n, args.thickness,
         axis, disorder, dim, poisson_ratio=args.poisson, plane=args.plane,
+        fracture_energy=args.Gc, softening=args.softening,
     )  # fmt: skip
     fp = fracture_properties(cal, args.thickness, axis)
     seeds = f"{CALIBRATION_SEEDS[0]}..{CALIBRATION_SEEDS[cal.samples - 1]}"
+    implied_gc = " (implied)" if args.Gc is None else ""
+    if cal.softening == "none":
+        strength_note = "MPa, 1 % of the bonds at s_d"
+    else:
+        strength_note = "MPa, the samples' peak stress"
     rows = [
         ("arrangement", cal.arrangement, ""),
         ("measured by", "homogenisation", f"{cal.samples} periodic samples, seeds {seeds}"),
@@ -272,10 +286,11 @@ def _compute_irregular(
         _poisson_row(cal, args, "nu (measured)", "samples' mean"),
         ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
         ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
-        ("f_t", f"{cal.tensile_strength:.6g}", "MPa, 1 % of the bonds at s_d"),
-        ("G_c (implied)", f"{fp.fracture_energy:.6g}", "N/mm"),
+        ("f_t", f"{cal.tensile_strength:.6g}", strength_note),
+        ("G_c" + implied_gc, f"{fp.fracture_energy:.6g}", "N/mm"),
         ("l_ch = E G_c / f_t^2", f"{fp.characteristic_length:.6g}", "mm"),
-        ("bonds break at", "s_d (peak, Eq. 13)", "brittle"),
+        ("l_ch / spacing", f"{fp.characteristic_length / cal.spacing:.6g}", ""),
+        *_bond_rows(cal),
     ]
     if args.poisson is not None:
         rows.insert(12, ("kappa (many-body term, Eq. 8)", f"{cal.volumetric_modulus:.6g}", "MPa"))
