@@ -464,8 +464,9 @@ def uniaxial_strength(
                 if np.all(np.isfinite(trial)) and np.abs(trial).max() < size:
                     break
                 dz, clip, step = 0.5 * dz, True, None
-            else:  # no step of 1/4096 of Newton's reduces the residual: give up now
-                break
+            else:
+                if softening != "none":  # no step of 1/4096 of Newton's helps: the path
+                    break  # has snapped (brittle bonds: keep on, as before)
             previous = (delta, F)
             z, g, delta, F, K, weight = z + dz, trial, d_trial, F_trial, K_trial, w_trial
         raise ArithmeticError(f"sample equilibrium at axial strain {t:.6g} did not converge")
@@ -813,14 +814,14 @@ def calibrate_irregular(
     tail = 0.0
     if fracture_energy is not None:
         g = float(np.mean([c.fracture_ratio for c in consts])) * spacing * scale
-        peak_of = partial(
-            _mean_peak_ratio, arrangement, float(disorder), float(horizon), float(n), int(axis),
-            dim, tuple(seeds[:PEAK_SEEDS]), int(cells), ratio, W_ref, softening,
+        peak_over_quantile = partial(
+            _peak_over_quantile, arrangement, float(disorder), float(horizon), float(n),
+            int(axis), dim, int(seeds[0]), int(round(PEAK_SAMPLE_SCALE * cells)), ratio, W_ref,
+            softening,
         )  # fmt: skip
-        P0 = float(np.mean([c.strength_ratio for c in consts[:PEAK_SEEDS]]))
         tail, ec = _softening_tail(
             tensile_strength, fracture_energy, g, K0, float(n), softening,
-            lambda t: P1 * peak_of(t) / P0 if t > 0.0 else P1, spacing, youngs_modulus,
+            lambda t: P1 * peak_over_quantile(t) if t > 0.0 else P1, spacing, youngs_modulus,
         )  # fmt: skip
     check_peak_strain(ec, tensile_strength, youngs_modulus, n)
     if not ec >= MIN_CRITICAL_STRAIN:
@@ -856,28 +857,32 @@ def calibrate_irregular(
     return cal
 
 
-PEAK_SEEDS = 2
-"""Samples whose peak stress with softening bonds is measured (of the calibration's seeds).
+PEAK_SAMPLE_SCALE = 1.5
+"""Side of the one sample whose peak stress with softening bonds is measured, over the
+calibration samples' (48 spacings in 2D).
 
-The peak over the quantile stress of :func:`uniaxial_strength` is a bulk ratio
-that the seeds share closely, and each peak costs a continuation past
-the quantile point; the quantile stress itself is the mean of every seed."""
+The peak over the 1 % quantile stress of :func:`uniaxial_strength` is a bulk ratio, but
+it scatters more than the quantile between small samples: 1.035 to 1.070 over ten
+samples of 32 spacings (perturbed square, exponential tail 5.3 R), 1.052 to 1.055 over
+four of 48.  One large sample gives it, for about the cost of two small ones; the
+quantile stress stays the mean of the six calibration samples."""
 
 
 @lru_cache(maxsize=64)
 @persistent(_SOURCES)
-def _mean_peak_ratio(
+def _peak_over_quantile(
     arrangement: str, disorder: float, horizon: float, n: float, axis: int, dim: int,
-    seeds: tuple[int, ...], cells: int, modulus_ratio: float, reference_weight: float,
+    seed: int, cells: int, modulus_ratio: float, reference_weight: float,
     softening: str, tail: float,
 ) -> float:  # fmt: skip
-    """Mean ``f_t / (K0 ec)`` of the samples of ``seeds`` with the softening branch ``tail``."""
-    ratios = []
-    for seed in seeds:
-        s = _unit_sample(arrangement, seed, disorder, horizon, dim, cells)
-        term = sample_term(s, modulus_ratio, reference_weight)
-        ratios.append(uniaxial_strength(s, 1.0, 1e-4, n, axis, term, softening, tail) / 1e-4)
-    return float(np.mean(ratios))
+    """Peak stress with the softening branch ``tail`` over the (brittle) quantile stress.
+
+    Of the sample of ``seed`` with ``cells`` spacings a side.
+    """
+    s = _unit_sample(arrangement, seed, disorder, horizon, dim, cells)
+    term = sample_term(s, modulus_ratio, reference_weight)
+    quantile = uniaxial_strength(s, 1.0, 1e-4, n, axis, term)
+    return float(uniaxial_strength(s, 1.0, 1e-4, n, axis, term, softening, tail) / quantile)
 
 
 def _softening_tail(

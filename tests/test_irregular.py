@@ -311,7 +311,8 @@ GF = 0.05  # N/mm: l_ch = E G_f / f_t^2 = 40 mm, 40 spacings
 @pytest.mark.parametrize("nu", [None, 0.18])
 def test_softening_calibration_holds_on_seeds_it_never_saw(nu):
     """f_t and G_f together (and nu with the term): the samples' bonds cut per area
-    dissipate G_f, and E, nu and the peak stress of fresh samples are within 3 %."""
+    dissipate G_f, and E, nu and the peak stress of fresh samples (48 spacings a side:
+    the peak scatters more than the quantile, docs/model.md section 11) within 3 %."""
     from pldem.calibration import fracture_properties
 
     cal = calibrate_irregular(E, FT, "perturbed_square", 1.0, disorder=0.3, poisson_ratio=nu,
@@ -319,7 +320,7 @@ def test_softening_calibration_holds_on_seeds_it_never_saw(nu):
     assert cal.softening == "exponential" and cal.tail > 0
     assert fracture_properties(cal).fracture_energy == pytest.approx(GF, rel=1e-6)
     for seed in UNSEEN if nu is None else UNSEEN[:2]:
-        m = measure(cal, seed)
+        m = measure(cal, seed, cells=48)
         print(nu, seed, m)
         assert m.youngs_modulus == pytest.approx(E, rel=0.03), seed
         assert m.tensile_strength == pytest.approx(FT, rel=0.03), seed
