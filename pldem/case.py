@@ -67,6 +67,7 @@ from .case_schema import (
     Material,
     OutputOptions,
     Potential,
+    force_kind,
     printable,
     validate,
 )
@@ -87,6 +88,7 @@ from .geometry import (
 from .homogenisation import calibrate_irregular
 from .linear_solvers import make_linear_solver, rigid_body_modes
 from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
+from .loads import ExternalLoads, LoadTerm, body_forces, point_forces, traction_forces
 from .memory import available_memory, estimate_memory, format_bytes, keeps_factor
 from .mesh_particles import (
     MeshBody,
@@ -119,6 +121,7 @@ __all__ = [
     "Case",
     "CaseError",
     "Crack",
+    "Force",
     "Geometry",
     "Hole",
     "Loading",
@@ -278,6 +281,27 @@ class Support:
 
 
 @dataclass(frozen=True)
+class Force:
+    """One ``[[forces]]`` table.
+
+    ``region`` is ``"all"``, a face/edge/corner name or a box (as :class:`Support`);
+    ``kind`` one of ``force`` (N, total), ``traction`` (MPa), ``body`` (N/mm^3) and
+    ``gravity`` (mm/s^2, with ``density`` t/mm^3); ``vector`` [dim] its value at full
+    load; ``proportional`` the scaling; ``ramp`` the load factor by which a constant
+    force is fully applied; ``normal`` the face axis of a traction (0 = x, 1 = y, 2 = z).
+    """
+
+    name: str
+    region: str | tuple[float, ...]
+    kind: str
+    vector: tuple[float, ...]
+    proportional: bool = True
+    ramp: float = 0.0
+    density: float | None = None
+    normal: int | None = None
+
+
+@dataclass(frozen=True)
 class OpeningSpec:
     """``[loading.control]``: points ``a``, ``b`` (mm), ``direction``, final ``opening`` (mm)."""
 
@@ -343,6 +367,7 @@ class Case:
     solver: Solver
     output: OutputOptions
     overrides: tuple[Override, ...] = ()
+    forces: tuple[Force, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -794,9 +819,11 @@ def _sections(data: dict, text: str, source: str) -> Case:
         )
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
-    if all(s.max_value == 0.0 for s in supports):
+    forces = _forces(data, dim)
+    if all(s.max_value == 0.0 for s in supports) and not forces:
         raise CaseError(
-            "no support prescribes a non-zero displacement, so nothing loads the body",
+            "no support prescribes a non-zero displacement and no force is given, so nothing "
+            "loads the body",
             "supports",
         )
 
@@ -851,7 +878,38 @@ def _sections(data: dict, text: str, source: str) -> Case:
         fracture=FractureOptions.from_data(data["fracture"], "fracture"),
         solver=Solver(linear_spec, NewtonOptions.from_data(sv["newton"], "solver.newton")),
         output=OutputOptions.from_data(data["output"], "output"),
+        forces=forces,
     )
+
+
+def _forces(data: dict, dim: int) -> tuple[Force, ...]:
+    """The typed ``[[forces]]`` tables of validated ``data``."""
+    out = []
+    for f in data.get("forces", []):
+        region = f["region"]
+        if isinstance(region, dict):
+            region = tuple(region[f"{a}{e}"] for a in COMPONENTS[:dim] for e in ("min", "max"))
+        kind = force_kind(f)
+        vector = tuple(float(f[kind].get(c, 0.0)) for c in COMPONENTS[:dim])
+        normal = None
+        if "normal" in f:
+            normal = COMPONENTS.index(f["normal"])
+        elif kind == "traction":
+            assert isinstance(region, str)
+            normal = next(d for d, pair in enumerate(FACE_NAMES) if region in pair)
+        out.append(
+            Force(
+                f["name"],
+                region,
+                kind,
+                vector,
+                f["scaling"] == "proportional",
+                float(f["ramp"]),
+                f.get("density"),
+                normal,
+            )
+        )
+    return tuple(out)
 
 
 def _core(key: str, factory: Any, *args: Any) -> Any:
@@ -1254,6 +1312,9 @@ def _build_setup(case: Case) -> Setup:
     constraints = _constraints(case, particles)
     _check_rigid_modes(constraints, particles)
     _, loaded_name, axis = _loaded(case)
+    loads = _loads(case, particles)
+    if loads is not None and all(s.max_value == 0.0 for s in case.supports):
+        axis = _force_axis(case)  # load control: the forces set the loading axis
     _check_lattice_stable(case, spacing)
     mat, pot, ps = case.material, case.potential, case.particles
     # the arguments every calibration takes after E and its strength
@@ -1312,6 +1373,7 @@ def _build_setup(case: Case) -> Setup:
         pot.contact,
         cal.volumetric_modulus,
         cal.reference_weight or None,
+        loads,
     )
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)
@@ -1335,6 +1397,45 @@ def _build_setup(case: Case) -> Setup:
         control=control,
         bounds=_body_bounds(g, mesh),
     )
+
+
+def _loads(case: Case, particles: Particles) -> ExternalLoads | None:
+    """The prescribed forces of ``case`` on ``particles`` (None without ``[[forces]]``).
+
+    Raises :class:`CaseError` for a region that selects no particle.
+    """
+    if not case.forces:
+        return None
+    n, dim = particles.count, particles.dim
+    names = [f"{a}{e}" for a in COMPONENTS[:dim] for e in ("min", "max")]
+    terms = []
+    for k, f in enumerate(case.forces):
+        if f.region == "all":
+            idx = np.arange(n, dtype=np.int64)
+        else:
+            idx = _region_indices(particles, f.region, particles.spacing)
+        if idx.size == 0:
+            value: Any = f.region if isinstance(f.region, str) else dict(zip(names, f.region))
+            raise CaseError("selects no particle", f"forces[{k}].region", value)
+        vec = np.asarray(f.vector, dtype=float)
+        if f.kind == "force":
+            forces = point_forces(n, idx, vec)
+        elif f.kind == "traction":
+            assert f.normal is not None
+            forces = traction_forces(
+                particles.positions, particles.radii, idx, f.normal, vec, particles.thickness
+            )
+        else:
+            density = vec if f.kind == "body" else (f.density or 0.0) * vec
+            forces = body_forces(particles.volumes, idx, density)
+        terms.append(LoadTerm(f.name, forces, f.proportional, f.ramp))
+    return ExternalLoads(tuple(terms))
+
+
+def _force_axis(case: Case) -> int:
+    """The loading axis of a force-driven case: the largest component of its first driving force."""
+    driving = [f for f in case.forces if f.proportional] or list(case.forces)
+    return int(np.argmax(np.abs(np.asarray(driving[0].vector))))
 
 
 def _opening_control(spec: OpeningSpec, particles: Particles) -> OpeningControl:

@@ -45,6 +45,7 @@ from .equilibrium import NewtonOptions
 from .geometry import polygon_plane
 from .linear_solvers import SOLVERS
 from .loading import FractureOptions, SteppingOptions
+from .loads import SCALINGS
 from .options import Options, option
 from .overrides import toml_value
 from .specs import (
@@ -103,6 +104,7 @@ __all__ = [
     "show",
     "type_name",
     "unknown_key",
+    "force_kind",
     "validate",
 ]
 
@@ -523,6 +525,7 @@ def _top_rule(raw: dict, out: dict, key: str) -> None:
     _dimension_rule(raw, out, key)
     _softening_rule(raw, out, key)
     _many_body_rule(raw, out, key)
+    _forces_rule(raw, out, key)
 
 
 def _dimension_rule(raw: dict, out: dict, key: str) -> None:
@@ -931,6 +934,173 @@ _LOADING = Table(
     rule=_loading_rule,
 )
 
+# -- prescribed forces ([[forces]]) -----------------------------------------------
+FORCE_KINDS = {
+    "force": ("N", "total force on the set at full load, shared equally by its particles"),
+    "traction": (
+        "MPa",
+        "force per area of the face at full load, spread over the face particles by their "
+        "tributary area (2D: face length x `material.thickness`)",
+    ),
+    "body": ("N/mm^3", "force per volume at full load, times each particle's volume"),
+    "gravity": (
+        "mm/s^2",
+        "acceleration of gravity: the force per volume is `density` x this (e.g. `y = -9810`)",
+    ),
+}
+"""The ways a ``[[forces]]`` table gives its force: key -> (unit, meaning)."""
+SINGLE_FACES = ("bottom", "top", "left", "right", "back", "front")
+"""Region names that are one face (a traction's face; its normal is the face's axis)."""
+
+
+def _vector_key(unit: str, meaning: str) -> Key:
+    """A ``{x = , y = , z = }`` table of components (z in 3D only)."""
+    return Key(
+        Table(
+            {
+                c: Key(
+                    Number(),
+                    ABSENT,
+                    unit,
+                    f"{c} component" + (" (3D only)" if c == "z" else ""),
+                )
+                for c in COMPONENTS
+            }
+        ),
+        ABSENT,
+        unit,
+        meaning,
+        default_text="one of force/traction/body/gravity",
+    )
+
+
+def force_kind(force: dict) -> str:
+    """Which of :data:`FORCE_KINDS` a validated ``[[forces]]`` table gives."""
+    return next(k for k in FORCE_KINDS if k in force)
+
+
+def _force_rule(raw: dict, out: dict, key: str) -> None:
+    name = out["name"]
+    if name != name.strip():
+        raise CaseError("must not begin or end with white space", join(key, "name"), name)
+    if not name.isprintable():
+        raise CaseError("must not hold control characters", join(key, "name"), name)
+    given = [k for k in FORCE_KINDS if k in raw]
+    if len(given) != 1:
+        reason = "give one of force, traction, body, gravity"
+        if given:
+            raise CaseError(
+                f"{reason}, not both {given[0]} and {given[1]}", join(key, given[1]), raw[given[1]]
+            )
+        raise CaseError(reason, join(key, "force"))
+    kind = given[0]
+    if not out[kind]:
+        raise CaseError("give at least one component", join(key, kind), raw[kind])
+    if all(v == 0.0 for v in out[kind].values()):
+        raise CaseError("is zero: the force does nothing", join(key, kind), raw[kind])
+    if kind == "gravity" and "density" not in raw:
+        raise CaseError("gravity needs the density (t/mm^3 in mm-N-s)", join(key, "density"))
+    if kind != "gravity" and "density" in raw:
+        raise CaseError("applies only with gravity", join(key, "density"), raw["density"])
+    if "ramp" in raw and out["scaling"] != "constant":
+        raise CaseError('applies only with scaling = "constant"', join(key, "ramp"), raw["ramp"])
+    if "normal" in raw and kind != "traction":
+        raise CaseError("applies only to a traction", join(key, "normal"), raw["normal"])
+    region = out["region"]
+    if kind == "traction" and "normal" not in raw:
+        if not (isinstance(region, str) and region in SINGLE_FACES):
+            raise CaseError(
+                "a traction acts on a face: name one (bottom, top, left, right; back, front in "
+                "3D) or give a box and its normal",
+                join(key, "region"),
+                region,
+            )
+
+
+_FORCE = Table(
+    {
+        "name": Key(
+            String(nonempty=True),
+            REQUIRED,
+            "",
+            "force name (run log, `pldem info`)",
+            type_text="non-empty string, unique",
+        ),
+        "region": Key(
+            OneOf((String(nonempty=True), _BOX)),
+            "all",
+            "",
+            'which particles: `"all"`, a named face/edge/corner as for supports, or a box',
+            type_text='`"all"`, face/edge/corner name or box table',
+        ),
+        **{k: _vector_key(unit, meaning) for k, (unit, meaning) in FORCE_KINDS.items()},
+        "density": Key(
+            POSITIVE,
+            ABSENT,
+            "t/mm^3",
+            "mass density for `gravity` (t/mm^3 in the mm-N-s system: 2400 kg/m^3 is 2.4e-9)",
+            default_text="required with gravity",
+        ),
+        "normal": Key(
+            String(COMPONENTS),
+            ABSENT,
+            "",
+            "traction on a box region: the axis normal to its face",
+            default_text="the named face's axis",
+        ),
+        "scaling": Key(
+            String(SCALINGS),
+            "proportional",
+            "",
+            "`proportional`: the load factor times the force (load control when no support "
+            "prescribes a displacement); `constant`: the full force at every step (gravity, a "
+            "held side pressure), ramped up over the first `ramp` of the load factor",
+        ),
+        "ramp": Key(
+            Number(0.0, 1.0),
+            0.0,
+            "-",
+            "constant forces: the load factor by which the force is fully applied (linear "
+            "from 0); 0: in full from the first step",
+        ),
+    },
+    rule=_force_rule,
+)
+
+
+def _forces_rule(raw: dict, out: dict, key: str) -> None:
+    """``[[forces]]`` checks that need the other sections: names, regions, dimension."""
+    dim = out["geometry"]["dim"]
+    names = EDGES if dim == 2 else EDGES + FACES_3D
+    seen: list[str] = []
+    for k, f in enumerate(out["forces"]):
+        path = f"forces[{k}]"
+        if f["name"] in seen:
+            raise CaseError("force names must be unique", join(path, "name"), f["name"])
+        seen.append(f["name"])
+        region = f["region"]
+        if isinstance(region, str) and region != "all" and region not in names:
+            raise CaseError(
+                f"unknown value; choose all or one of {', '.join(names)}",
+                join(path, "region"),
+                region,
+            )
+        if dim == 2 and isinstance(region, dict):
+            for end in ("zmin", "zmax"):
+                if math.isfinite(region[end]):
+                    raise CaseError(
+                        "z bounds need geometry.dim = 3", join(path, f"region.{end}"), region[end]
+                    )
+        kind = force_kind(f)
+        for c, v in f[kind].items():
+            if c not in COMPONENTS[:dim]:
+                raise CaseError(
+                    "the z component needs geometry.dim = 3", join(path, f"{kind}.{c}"), v
+                )
+        if "normal" in f and f["normal"] not in COMPONENTS[:dim]:
+            raise CaseError("the z axis needs geometry.dim = 3", join(path, "normal"), f["normal"])
+
+
 SCHEMA = Table(
     {
         "case": Key(
@@ -1039,6 +1209,13 @@ SCHEMA = Table(
             REQUIRED,
             "",
             "prescribed displacements (Dirichlet sets)",
+        ),
+        "forces": Key(
+            TableArray(_FORCE),
+            [],
+            "",
+            "prescribed forces on particle sets: point loads, tractions, body forces "
+            "(docs/model.md, section 13)",
         ),
         "loading": Key(_LOADING, {}, "", "load stepping"),
         "fracture": Key(FractureOptions.table(), {}, "", "bond breaking"),

@@ -194,6 +194,22 @@ SHIFTS = (1e-10, 1e-8, 1e-6, 1e-4)
 """Levenberg shifts ``mu`` (relative to the diagonal) tried on a tangent that fails."""
 
 
+class PathControl(Protocol):
+    """A controlled displacement ``c . u`` (mm), prescribed so that the load factor is an unknown.
+
+    :class:`OpeningControl` (a crack opening) or :class:`pldem.loads.LoadControl` (the
+    displacement work-conjugate to the prescribed forces).
+    """
+
+    def vector(self, share: Share) -> Array:
+        """Coefficients ``c`` [n_local * dim] of the controlled quantity."""
+        ...
+
+    def opening(self, share: Share, u: Array) -> float:
+        """The controlled quantity (mm) at local displacements ``u`` [n_local, dim]."""
+        ...
+
+
 class EquilibriumBackend(Protocol):
     """What the load loop needs from an equilibrium solver.
 
@@ -214,7 +230,7 @@ class EquilibriumBackend(Protocol):
         """Equilibrate ``state`` at ``load_factor`` (from ``guess`` when given)."""
         ...
 
-    def solve_opening(self, state: State, control: OpeningControl, opening: float) -> NewtonReport:
+    def solve_opening(self, state: State, control: PathControl, opening: float) -> NewtonReport:
         """Equilibrate with the load factor solved for so that ``control`` reads ``opening``."""
         ...
 
@@ -363,6 +379,21 @@ class EquilibriumSolver:
             resp = pair_response(self.model, u, self.share.local_pairs(intact))
         return self._admissible(resp, self.share.local_pairs(intact))
 
+    def _external(self, load_factor: float) -> Array | None:
+        """Local prescribed forces [n_local * dim] (N) at ``load_factor``; None without any."""
+        return self.model.external_force(load_factor)
+
+    def _potential(self, resp: PairResponse, u: Array, f_ext: Array | None) -> float:
+        """Total potential energy (N mm): stored energy less the work of fixed forces ``f_ext``.
+
+        ``u`` is the flat local displacement [n_local * dim]; the forces' potential
+        ``-f_ext . u`` makes the Armijo test of the line search valid under load control.
+        """
+        energy = self.share.pair_total(resp.energy)
+        if f_ext is None:
+            return energy
+        return energy - self.share.dot(f_ext, u, self.share.dof_owned)
+
     # -- Newton -----------------------------------------------------------------
     def solve(self, state: State, load_factor: float, guess: Array | None = None) -> NewtonReport:
         """Equilibrate ``state`` at ``load_factor``; returns a report with the new state.
@@ -393,7 +424,7 @@ class EquilibriumSolver:
             self.on_solve(rep)
         return rep
 
-    def solve_opening(self, state: State, control: OpeningControl, opening: float) -> NewtonReport:
+    def solve_opening(self, state: State, control: PathControl, opening: float) -> NewtonReport:
         """Equilibrate with the load factor as unknown so that ``control`` reads ``opening`` (mm).
 
         Indirect displacement control: the prescribed DOFs move with the load
@@ -416,7 +447,7 @@ class EquilibriumSolver:
         self,
         state: State,
         load_factor: float | None = None,
-        control: OpeningControl | None = None,
+        control: PathControl | None = None,
         opening: float | None = None,
         max_iterations: int | None = None,
         admissible_start: bool = False,
@@ -437,6 +468,7 @@ class EquilibriumSolver:
         ubar = lay.prescribed_values
         v_bar = np.zeros(model.n_dofs)
         v_bar[lay.prescribed] = ubar
+        loads = model.loads  # prescribed forces: the residual is f_int - f_ext (Eq. 13.1)
         if control is not None:
             assert opening is not None
             c_full = control.vector(share)
@@ -458,6 +490,8 @@ class EquilibriumSolver:
         rnorm_prev: float | None = None
         eta: float | None = None
         target = lam if load_factor is None else load_factor  # the load of a load-factor solve
+        f_ext = self._external(target if control is None else lam)
+        g = f if f_ext is None else f - f_ext  # the residual: internal minus external force
         if control is None:
             du_c = model.prescribed_displacement(target) - u[lay.prescribed]
         predicting = share.any(bool(np.any(du_c)))
@@ -465,10 +499,12 @@ class EquilibriumSolver:
         f_ref = model.force_scale
         first = True
         while True:
-            r_free = f[lay.free]
+            r_free = g[lay.free]
             r_free[~active] = 0.0
             rnorm = share.norm(r_free, free_owned)
-            scale = max(share.norm(f[lay.prescribed], pres_owned), f_ref)
+            scale = max(share.norm(g[lay.prescribed], pres_owned), f_ref)
+            if f_ext is not None:
+                scale = max(scale, share.norm(f_ext, share.dof_owned))
             gap = 0.0 if opening is None else opening - share.dot(c_full, u, share.dof_owned)
             if not first or control is not None:
                 report.residuals.append(rnorm / scale)
@@ -491,7 +527,7 @@ class EquilibriumSolver:
             if control is None and predicting:
                 v = np.zeros(model.n_dofs)
                 v[lay.prescribed] = du_c
-                rhs = -(f + apply_tangent(model, resp, v))[lay.free]  # consistent predictor
+                rhs = -(g + apply_tangent(model, resp, v))[lay.free]  # consistent predictor
             else:
                 rhs = -r_free
             rhs[~active] = 0.0
@@ -508,6 +544,8 @@ class EquilibriumSolver:
                 if control is not None:
                     # bordering: du_f = a + b dlam, with b the response to a unit load factor
                     rhs_b = -apply_tangent(model, resp, v_bar)[lay.free]
+                    if loads is not None:
+                        rhs_b += loads.rate(lam)[lay.free]  # the forces grow with lambda too
                     rhs_b[~active] = 0.0
                     b = self.tangent_solve(resp, active, rhs_b, report)
                     denom = share.dot(c_free, b, free_owned) + c_pres
@@ -529,9 +567,9 @@ class EquilibriumSolver:
             # prescribed part), and along a descent direction at fixed load require an
             # Armijo decrease of the potential energy: it globalises Newton through the
             # snap of a crack.
-            energy0 = share.pair_total(resp.energy)
+            energy0 = self._potential(resp, u, f_ext)
             fixed_load = control is None and not predicting
-            slope = share.dot(f[lay.free], du_f, free_owned) if fixed_load else 0.0
+            slope = share.dot(g[lay.free], du_f, free_owned) if fixed_load else 0.0
             # pair energies are Phi + D with D >> Phi near rest: their round-off is ~eps * sum D
             noise = 1e-12 * (energy_floor + share.pair_total(np.abs(resp.energy)))
             check_energy = slope < 0.0 and abs(slope) > noise
@@ -545,7 +583,7 @@ class EquilibriumSolver:
                     trial = pair_response(model, new.u, intact, clip, hist)
                 if self._admissible(trial, intact) and (
                     not check_energy
-                    or share.pair_total(trial.energy) <= energy0 + 1e-4 * alpha * slope + noise
+                    or self._potential(trial, u, f_ext) <= energy0 + 1e-4 * alpha * slope + noise
                 ):
                     break
                 alpha *= 0.5
@@ -571,6 +609,9 @@ class EquilibriumSolver:
             report.increments.append(alpha * share.norm(du_f, free_owned) / u_ref)
             resp = trial  # the line search evaluated the accepted point
             f = internal_force(model, resp)
+            if control is not None and loads is not None:
+                f_ext = self._external(lam)
+            g = f if f_ext is None else f - f_ext
         new.load_factor = float(target) if control is None else lam
         new.response = resp if not clip else pair_response(model, new.u, intact, True, hist)
         new.internal_force = f

@@ -31,11 +31,12 @@ from .equilibrium import (
     EquilibriumBackend,
     NewtonOptions,
     NewtonReport,
-    OpeningControl,
+    PathControl,
     make_equilibrium,
 )
 from .fracture import bonds_to_break, find_fragments, spent_bonds, update_damage
 from .linear_solvers import LinearSolver
+from .loads import LoadControl
 from .model import Model
 from .options import Options, option
 from .share import Comm
@@ -225,7 +226,7 @@ class LoadHistoryRunner:
     equilibrium : EquilibriumBackend, optional
         The equilibrium solver; default Newton (:func:`~pldem.equilibrium.make_equilibrium`
         on ``comm``), or e.g. :class:`pldem.dynamics.RelaxationSolver` for dynamic relaxation.
-    control : OpeningControl, optional
+    control : OpeningControl or LoadControl, optional
         Indirect displacement control: the targets are then openings (mm) of
         this control and the load factor is solved for (it may decrease: snap-back).
     loaded : str, optional
@@ -249,7 +250,7 @@ class LoadHistoryRunner:
         removals: list[Removal] | None = None,
         equilibrium: EquilibriumBackend | None = None,
         loaded: str | None = None,
-        control: OpeningControl | None = None,
+        control: PathControl | None = None,
         comm: Comm | None = None,
         partition: str = "auto",
     ) -> None:
@@ -277,6 +278,15 @@ class LoadHistoryRunner:
         self.failure = ""
         self.control = control
         self.loaded = loaded_set(model, loaded)
+        # load control: a proportional force and no prescribed displacement drive the run
+        loads = model.loads
+        self.force_driven = (
+            loads is not None and loads.drives and not np.any(model.layout.prescribed_values)
+        )
+        self.load_magnitude = loads.magnitude() if loads is not None else 0.0
+        self.switched: tuple[float, str] | None = None
+        self.separated = False  # a removal cut the loaded particles free of the supports
+        """(load factor, reason) where force control gave way to :class:`LoadControl`."""
         # converged (load factor, u) since the last bond removal, for the extrapolated guess
         self._path: list[tuple[float, Array]] = [(self.state.load_factor, self.state.u.copy())]
         dim = model.dim
@@ -294,11 +304,37 @@ class LoadHistoryRunner:
             state.internal_force = internal_force(self.model, state.response)
         return state.response.energy, state.internal_force
 
-    def reactions(self, state: State) -> dict[str, list[float]]:
-        """Reaction force vector (N) of every constraint set, by name."""
+    def _residual(self, state: State) -> Array:
+        """``f_int - f_ext`` [n_local * dim] (N): the supports' reactions on prescribed DOFs."""
         _, f = self._forces(state)
+        f_ext = self.model.external_force(state.load_factor)
+        return f if f_ext is None else f - f_ext
+
+    def reactions(self, state: State) -> dict[str, list[float]]:
+        """Reaction force vector (N) of every constraint set, by name.
+
+        The force the support exerts on the body: internal less prescribed force,
+        summed over the set (a prescribed force on a supported particle goes to the support).
+        """
+        g = self._residual(state)
         sums = self.share.comm.sums
-        return {name: sums(f[dofs].sum(axis=0)).tolist() for name, dofs in self._set_dofs.items()}
+        return {name: sums(g[dofs].sum(axis=0)).tolist() for name, dofs in self._set_dofs.items()}
+
+    def load(self, state: State) -> tuple[float, float]:
+        """The load of ``state``: (displacement (mm), force (N)) of the history columns.
+
+        Under displacement loading, the loaded set's prescribed displacement and
+        reaction along its loading component.  Under load control (proportional
+        forces drive the run), the displacement work-conjugate to the forces,
+        ``w = f_p . u / P``, and the applied load ``lambda P`` (docs/model.md, Eq. 13.4).
+        """
+        if self.force_driven:
+            assert self.model.loads is not None
+            w = LoadControl().opening(self.share, state.u)
+            return w, state.load_factor * self.load_magnitude
+        name, comp, value = self.loaded
+        reaction = self.reactions(state)[name][comp] if name else 0.0
+        return state.load_factor * value, float(reaction)
 
     def record(
         self,
@@ -313,14 +349,13 @@ class LoadHistoryRunner:
         diag = diagnostics or StepDiagnostics()
         energy, _ = self._forces(state)
         reactions = self.reactions(state)
-        name, comp, value = self.loaded
-        reaction = reactions[name][comp] if name else 0.0
+        displacement, reaction = self.load(state)
         before = diag.reaction_before_fracture
         n_free = int(np.unique(state.fragment[~state.active]).size)
         return StepRecord(
             step=state.step,
             load_factor=state.load_factor,
-            displacement=state.load_factor * value,
+            displacement=float(displacement),
             reaction=float(reaction),
             newton_iterations=iterations,
             fracture_rounds=rounds,
@@ -341,12 +376,24 @@ class LoadHistoryRunner:
         )
 
     def _work_increment(self, old: State, new: State) -> float:
-        lay = self.model.layout
+        """External work (N mm) from ``old`` to ``new``, by the trapezoidal rule.
+
+        The supports' forces on the prescribed DOFs (the internal force there, which
+        includes any prescribed force on them) and the prescribed forces on the free
+        DOFs: ``sum 0.5 (F_old + F_new) . du``.
+        """
+        lay, share = self.model.layout, self.share
         _, f_old = self._forces(old)
         _, f_new = self._forces(new)
-        du = new.u.reshape(-1)[lay.prescribed] - old.u.reshape(-1)[lay.prescribed]
+        du_all = new.u.reshape(-1) - old.u.reshape(-1)
+        du = du_all[lay.prescribed]
         f_sum = f_old[lay.prescribed] + f_new[lay.prescribed]
-        return 0.5 * self.share.dot(f_sum, du, self.share.prescribed_owned)
+        work = 0.5 * share.dot(f_sum, du, share.prescribed_owned)
+        loads = self.model.loads
+        if loads is not None:
+            p_sum = loads.at(old.load_factor) + loads.at(new.load_factor)
+            work += 0.5 * share.dot(p_sum[lay.free], du_all[lay.free], share.free_owned)
+        return work
 
     def global_state(self, state: State) -> State:
         """``state`` with global displacements [n, dim] (collective; serially ``state``)."""
@@ -453,6 +500,15 @@ class LoadHistoryRunner:
         state.response = resp
         if lost is not None:  # the same on every process: a collective
             state.dissipated += self.share.pair_total(lost)
+
+    def _load_lost(self, state: State) -> bool:
+        """Whether every particle the proportional forces act on is in a free fragment."""
+        loads = self.reference.loads
+        if loads is None:
+            return False
+        f = loads.proportional.reshape(-1, self.reference.dim)
+        loaded = np.any(f != 0.0, axis=1)
+        return bool(loaded.any() and not np.any(state.active[loaded]))
 
     def _drop_spent(self, state: State) -> State:
         """Break the bonds past ``s_f`` that carry no force (no re-equilibration needed)."""
@@ -590,6 +646,13 @@ class LoadHistoryRunner:
         trial.intact[idx] = False
         trial.dissipated += removed_energy
         trial.fragment, trial.active = find_fragments(self.reference, trial.intact)
+        if self.force_driven and self._load_lost(trial):
+            self.separated = True
+            self.failure = (
+                f"removing {idx.size} bond(s) at load factor {state.load_factor:.6g} cuts the "
+                "loaded particles free of the supports"
+            )
+            return None, 0, 0
         rep = self._solve(trial, hold)
         diag.add(rep)
         iterations = rep.iterations
@@ -738,9 +801,66 @@ class LoadHistoryRunner:
         ``stopped_reason`` set and keeps the last converged state.
         """
         self._forces(self.state)
-        if self.fracture.enabled and self.stepping.mode == "path":
-            yield from self._path_steps(callback)
-            return
+        while True:
+            if self.fracture.enabled and self.stepping.mode == "path":
+                yield from self._path_steps(callback)
+            else:
+                yield from self._target_steps(callback)
+            if not self.stopped_reason:
+                return
+            if self.separated and self.control is not None and self.force_driven:
+                log.info("the body is cut through: the loaded particles are free of the supports")
+                self.stopped_reason = ""
+                return
+            if not self._switch(callback):
+                return
+
+    def _can_switch(self) -> bool:
+        """Whether a failure may hand force control over to :class:`LoadControl`."""
+        return self.force_driven and self.control is None
+
+    def _switch(self, callback: Callable[[str, dict], None] | None = None) -> bool:
+        """Hand force control over to load control past a limit point (docs/model.md, 13.4).
+
+        Force control cannot pass the peak of the load: where an increment (or the
+        re-equilibration after bond removal at fixed force) fails, the run goes on
+        from the last converged state with the conjugate displacement ``w`` of
+        :class:`LoadControl` prescribed and the load factor solved for.  The new
+        targets are steps of ``w`` equal to its mean increment so far, as many as
+        the steps taken (or the force targets left, if more).  Says so in one line.
+        """
+        if not self._can_switch():
+            return False
+        lam = self.state.load_factor
+        reason = self.stopped_reason
+        self.control = LoadControl()
+        w0 = self.progress(self.state)
+        if not w0 > 0.0:
+            self.control = None
+            return False
+        done = max(int(self.state.step), 1)
+        left = int(np.count_nonzero(self.targets > lam + 1e-15))
+        dw = w0 / done
+        self.targets = w0 + dw * np.arange(1, max(left, done) + 1)
+        self.switched = (float(lam), reason)
+        self.separated = False
+        self.stopped_reason = ""
+        self.failure = ""
+        self._path = []
+        text = (
+            f"force control cannot pass the limit point at load factor {lam:.6g} ({reason}); "
+            f"switching to control of the loaded particles' mean displacement w = "
+            f"{w0:.6g} mm (docs/model.md, Eq. 13.4)"
+        )
+        log.warning("%s", text)
+        if callback:
+            callback("switch", {"load_factor": lam, "reason": text})
+        return True
+
+    def _target_steps(
+        self, callback: Callable[[str, dict], None] | None = None
+    ) -> Iterator[tuple[StepRecord, State]]:
+        """The fixed and event stepping of :meth:`steps` through ``self.targets``."""
         event = self.fracture.enabled and self.stepping.mode == "event"
         # the brittle rule: the first bond of a step breaks where it reaches s_break too
         locate = event or (self.fracture.enabled and self._breaks_with_force())
@@ -766,9 +886,8 @@ class LoadHistoryRunner:
                     )
                     new.released = self.state.released
                     self._accept(new)
-                    name, comp, _ = self.loaded
-                    if name:
-                        diag.reaction_before_fracture = self.reactions(new)[name][comp]
+                    if self.loaded[0] or self.force_driven:
+                        diag.reaction_before_fracture = self.load(new)[1]
                     if self.fracture.enabled:
                         self.failure = ""
                         # fixed stepping ends at its goal; event stepping at the event
@@ -783,6 +902,11 @@ class LoadHistoryRunner:
                             self.removals = [r for r in self.removals if r.step != new.step]
                 if failure:
                     cutbacks += 1
+                    if self.separated or (rep.converged and locate and self._can_switch()):
+                        # the increment ended at the event: a smaller one ends there too,
+                        # and the cascade at fixed force fails again: pass the peak now
+                        self.stopped_reason = f"at {goal:.6g}: {failure}"
+                        return
                     if not self._cut_back(goal, failure, cutbacks, callback):
                         return
                     increment *= 0.5
@@ -863,9 +987,8 @@ class LoadHistoryRunner:
                     new.released = self.state.released
                     self._accept(new)
                     rounds = broken = 0
-                name, comp, _ = self.loaded
-                if name:
-                    diag.reaction_before_fracture = self.reactions(new)[name][comp]
+                if self.loaded[0] or self.force_driven:
+                    diag.reaction_before_fracture = self.load(new)[1]
                 self.state = new
                 self._extend_path(new, broken)
                 yield self.record(new, diag.newton_iterations, rounds, broken, cutbacks, diag), new

@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from .bonds import PairTable
 from .constraints import DirichletSet, DofLayout, dof_layout
+from .loads import ExternalLoads
 from .many_body import VolumetricTerm, build_volumetric
 from .pair_laws import LennardJonesLaw, contact_coefficient, peak_ratio
 from .particles import Particles
@@ -71,6 +72,8 @@ class Model:
         Whether broken/never-bonded pairs repel through the granular law.
     volumetric : VolumetricTerm or None
         The many-body term of Eq. 8 (:mod:`pldem.many_body`); None: pairs only.
+    loads : ExternalLoads or None
+        Prescribed forces (:mod:`pldem.loads`); None: displacements only.
     """
 
     particles: Particles
@@ -81,6 +84,7 @@ class Model:
     layout: DofLayout
     contact: bool = True
     volumetric: VolumetricTerm | None = None
+    loads: ExternalLoads | None = None
 
     @property
     def dim(self) -> int:
@@ -104,6 +108,10 @@ class Model:
         """Displacement of the prescribed DOFs at ``load_factor`` (mm), shape [c]."""
         return load_factor * self.layout.prescribed_values
 
+    def external_force(self, load_factor: float) -> Array | None:
+        """Prescribed forces ``f_ext`` [n * dim] (N) at ``load_factor``; None without any."""
+        return None if self.loads is None else self.loads.at(load_factor)
+
 
 def build_model(
     particles: Particles,
@@ -113,12 +121,14 @@ def build_model(
     contact: bool = True,
     volumetric_modulus: float = 0.0,
     reference_weight: float | None = None,
+    loads: ExternalLoads | None = None,
 ) -> Model:
     """Derive per-pair constants and the DOF layout and bundle them into a :class:`Model`.
 
     ``volumetric_modulus`` (MPa): ``kappa`` of the many-body term of Eq. 8
     (:func:`pldem.many_body.build_volumetric`); 0 is the pair potential alone.
     ``reference_weight`` (mm^2): its bulk ``W_ref`` (None: the largest ``W_i``).
+    ``loads``: prescribed forces, rows [n, dim] per term (:mod:`pldem.loads`).
     """
     constraints = tuple(constraints)
     for s in constraints:
@@ -155,4 +165,8 @@ def build_model(
             particles.volumes, pairs.i, pairs.j, L, pairs.bonded, volumetric_modulus,
             reference_weight,
         )  # fmt: skip
-    return Model(particles, pairs, law, constraints, constants, layout, contact, volumetric)
+    if loads is not None:
+        for t in loads.terms:
+            if t.forces.shape != (particles.count, particles.dim):
+                raise ValueError(f"force {t.name!r} has shape {t.forces.shape}, not [n, dim]")
+    return Model(particles, pairs, law, constraints, constants, layout, contact, volumetric, loads)

@@ -490,6 +490,8 @@ class RunSession:
         and the load path are gathered (rank 0 keeps them).
         """
         progress = self.runner.progress(state)
+        if self.runner.switched is not None:
+            return  # past the switch to load control a resume redoes it from the last mark
         if self.at_boundary(progress):
             st = self.runner.global_state(state).without_caches()
             self.resume_point = ResumePoint(

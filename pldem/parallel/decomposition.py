@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from ..bonds import PairTable
 from ..constraints import DofLayout
+from ..loads import restrict_loads
 from ..many_body import restrict_volumetric
 from ..model import Model, PairConstants
 from ..particles import Particles
@@ -136,7 +137,8 @@ def decompose(
     volumetric = None
     if model.volumetric is not None:
         volumetric = restrict_volumetric(model.volumetric, particles, complete[particles])
-    local = Model(lp, lt, model.law, (), lc, layout, model.contact, volumetric)
+    loads = restrict_loads(model.loads, particles)
+    local = Model(lp, lt, model.law, (), lc, layout, model.contact, volumetric, loads)
 
     index, counts = petsc_numbering(model, owner)
     dof_owned = np.zeros(gdofs.size, dtype=bool)
