@@ -59,13 +59,15 @@ def case_text(
     fracture: bool = False,
     cracks: str = "",
     supports: str = ROLLERS,
+    loading: str = "",
 ) -> str:
     """A plate case with ``supports`` and ``body`` (forces, more supports)."""
     return (
         HEAD.format(width=width, height=height, cracks=cracks)
         + supports
         + body
-        + f"\n[loading]\nsteps = {steps}\n[fracture]\nenabled = {str(fracture).lower()}\n"
+        + f"\n[loading]\nsteps = {steps}\n{loading}"
+        + f"[fracture]\nenabled = {str(fracture).lower()}\n"
     )
 
 
@@ -85,3 +87,168 @@ def row_stress(setup, state, y: float) -> float:
 
 
 TRACTION = 0.02  # MPa: a strain of 1e-6, linear elastic
+PULL = f'[[forces]]\nname = "pull"\nregion = "top"\ntraction = {{ y = {TRACTION} }}\n'
+TOP_DISPLACED = '[[supports]]\nname = "top"\nregion = "top"\ndisplacement = { y = 4.0e-5 }\n'
+
+
+@pytest.fixture(scope="module")
+def traction_plate():
+    """The 20 x 40 mm plate on rollers pulled by a traction on its top face."""
+    return run(case_text(PULL))
+
+
+def test_traction_is_carried_as_the_same_stress(traction_plate):
+    setup, runner, history = traction_plate
+    last = history[-1]
+    total = TRACTION * 21 * 1.0 * 1.0  # 21 face particles, each carrying spacing x thickness
+    assert setup.model.loads.totals()["pull"][1] == pytest.approx(total, rel=1e-12)
+    # the supports hold the applied force (the pin is also a bottom particle)
+    assert last.reactions["bottom"][1] == pytest.approx(-total, rel=1e-8)
+    assert last.reaction == pytest.approx(total, rel=1e-12)  # the applied load of the history
+    # stress = traction in the middle of the plate
+    assert row_stress(setup, runner.states[-1], 20.0) == pytest.approx(TRACTION, rel=1e-4)
+
+
+def test_traction_equals_the_displacement_that_gives_its_reaction(traction_plate):
+    """Linear elastic: prescribing the loaded face's mean displacement w reproduces the state."""
+    setup, runner, history = traction_plate
+    w = history[-1].displacement
+    _, controlled, hist = run(case_text(PULL), load_factors=[0.5 * w, w], control=LoadControl())
+    assert hist[-1].load_factor == pytest.approx(1.0, rel=1e-8)
+    assert hist[-1].reaction == pytest.approx(history[-1].reaction, rel=1e-8)
+    u, v = runner.states[-1].u, controlled.states[-1].u
+    assert np.abs(v - u).max() <= 1e-8 * np.abs(u).max()
+    # and the plate with its top face moved uniformly, scaled to the same reaction, has
+    # the same stress inside and the same stiffness up to the loaded edge's boundary layer
+    dsetup, drunner, dhist = run(case_text(TOP_DISPLACED))
+    scale = history[-1].reaction / dhist[-1].reaction
+    assert scale * row_stress(dsetup, drunner.states[-1], 20.0) == pytest.approx(TRACTION, rel=1e-4)
+    assert w == pytest.approx(scale * dhist[-1].displacement, rel=5e-3)
+
+
+def test_gravity_on_a_clamped_column():
+    """Reaction = weight; tip displacement = rho g L^2 / (2 E) of the lattice's own modulus."""
+    rho, g = 2.4e-9, 9810.0
+    text = case_text(
+        f'[[forces]]\nname = "weight"\ngravity = {{ y = {-g} }}\ndensity = {rho}\n',
+        supports=CLAMPED,
+    )
+    setup, runner, history = run(text)
+    weight = rho * g * setup.model.particles.volumes.sum()
+    assert history[-1].reactions["bottom"][1] == pytest.approx(weight, rel=1e-9)
+    assert abs(history[-1].reactions["bottom"][0]) <= 1e-12 * weight
+    x, u = setup.model.particles.positions, runner.states[-1].u
+    tip = float(u[np.abs(x[:, 1] - 40.0) < 0.25, 1].mean())
+    L = 40.0
+    # the lattice plate's modulus in uniaxial tension (its free sides are softer than the
+    # bulk): the reaction per particle row of the uniaxial plate over its strain
+    _, _, dhist = run(case_text(TOP_DISPLACED))
+    E_plate = dhist[-1].reaction / 21.0 / (4.0e-5 / L)
+    assert tip == pytest.approx(-rho * g * L**2 / (2.0 * E_plate), rel=0.02)
+    assert tip == pytest.approx(-rho * g * L**2 / (2.0 * E), rel=0.1)  # the bulk modulus
+
+
+@pytest.mark.parametrize("region", ["top_right", "top"])
+def test_point_load_reaction_equals_load(region):
+    text = case_text(
+        f'[[forces]]\nname = "p"\nregion = "{region}"\nforce = {{ x = 0.3, y = 1.0 }}\n',
+        supports=CLAMPED,
+    )
+    setup, runner, history = run(text)
+    np.testing.assert_allclose(history[-1].reactions["bottom"], [-0.3, -1.0], rtol=1e-8)
+    f = setup.model.loads.terms[0].forces
+    loaded = np.flatnonzero(np.any(f != 0.0, axis=1))
+    assert np.allclose(f[loaded], f[loaded[0]])  # shared equally
+    assert history[-1].reaction == pytest.approx(np.hypot(0.3, 1.0), rel=1e-12)
+
+
+def test_constant_force_held_while_a_displacement_is_applied():
+    """Gravity held, top moved: the superposition of both (linear), ramp as declared."""
+    weight = (
+        '[[forces]]\nname = "weight"\ngravity = { y = -9810.0 }\ndensity = 2.4e-9\n'
+        'scaling = "constant"\n'
+    )
+    both = run(case_text(TOP_DISPLACED + weight, steps=4))[2]
+    moved = run(case_text(TOP_DISPLACED, steps=4))[2]
+    held = TOP_DISPLACED.replace("displacement = { y = 4.0e-5 }", 'fixed = ["y"]')
+    alone = run(case_text(held + weight.replace('scaling = "constant"\n', ""), steps=1))[2]
+    for b, m in zip(both, moved):
+        expected = m.reactions["top"][1] + alone[-1].reactions["top"][1]
+        assert b.reactions["top"][1] == pytest.approx(expected, rel=1e-5)  # the law is not linear
+    ramped = run(case_text(TOP_DISPLACED + weight + "ramp = 0.5\n", steps=4))[2]
+    weight_top = alone[-1].reactions["top"][1]  # the top's share of the weight at full load
+    for r, m, k in zip(ramped, moved, (0.5, 1.0, 1.0, 1.0)):
+        expected = m.reactions["top"][1] + k * weight_top
+        assert r.reactions["top"][1] == pytest.approx(expected, rel=1e-5)
+
+
+def test_energy_balance_closes_with_forces(traction_plate):
+    _, _, history = traction_plate
+    for rec in history:  # linear elastic: the work of the traction is the stored energy
+        assert rec.external_work == pytest.approx(rec.energy, rel=5e-4)
+
+
+# -- passing the peak ---------------------------------------------------------------
+CRACK = "[[geometry.cracks]]\nstart = [-1.0, 15.5]\nend = [5.0, 15.5]\n"
+TOP_GUIDED = '[[supports]]\nname = "top"\nregion = "top"\nfixed = ["x"]\n'
+STRIP_PULL = '[[forces]]\nname = "pull"\nregion = "top"\nforce = { y = 20.0 }\n'
+
+
+def notched_strip(steps: int = 20) -> str:
+    """A 10 x 30 mm strip, edge crack a = 5 mm, clamped below, pulled by a force on top."""
+    return case_text(
+        TOP_GUIDED + STRIP_PULL,
+        width=10.0,
+        height=30.0,
+        steps=steps,
+        fracture=True,
+        cracks=CRACK,
+        supports=CLAMPED,
+        loading='mode = "event"\n',
+    )
+
+
+@pytest.fixture(scope="module")
+def strip_runs():
+    """The strip under force control (switching at the peak) and under displacement control."""
+    text = notched_strip()
+    setup, runner, history = run(text)
+    w_end = history[-1].displacement
+    reference = run(text, load_factors=np.linspace(0.0, w_end, 41)[1:], control=LoadControl())
+    return (setup, runner, history), reference
+
+
+def test_force_control_switches_at_the_peak(strip_runs):
+    (_, runner, history), _ = strip_runs
+    assert runner.switched is not None  # the record of the switch: load factor and reason
+    lam, reason = runner.switched
+    assert 0.3 < lam < 1.0 and reason
+    load = np.array([h.reaction for h in history])
+    w = np.array([h.displacement for h in history])
+    assert np.all(np.diff(w) > 0)  # the conjugate displacement grows throughout
+    peak = int(np.argmax(load))
+    assert load[-1] < 0.2 * load[peak]  # past the peak, down the softening side
+    # continuous across the switch: no jump of the load at the first controlled step
+    first = next(k for k, h in enumerate(history) if h.load_factor == lam) + 1
+    assert abs(load[first] - load[first - 1]) < 0.1 * load[peak]
+    assert history[-1].broken_bonds > 0
+
+
+def test_force_controlled_curve_matches_displacement_control_to_the_peak(strip_runs):
+    (_, _, history), (_, _, reference) = strip_runs
+    w_ref = np.array([0.0] + [h.displacement for h in reference])
+    p_ref = np.array([0.0] + [h.reaction for h in reference])
+    load = np.array([h.reaction for h in history])
+    w = np.array([h.displacement for h in history])
+    peak, peak_ref = int(np.argmax(load)), int(np.argmax(p_ref))
+    assert load[peak] == pytest.approx(p_ref[peak_ref], rel=0.02)
+    upto = w <= min(w[peak], w_ref[peak_ref])
+    np.testing.assert_allclose(load[upto], np.interp(w[upto], w_ref, p_ref), rtol=0.02)
+
+
+def test_energy_balance_closes_past_the_peak(strip_runs):
+    (_, _, history), _ = strip_runs
+    W = np.array([h.external_work for h in history])
+    lost = np.array([h.energy + h.dissipated + h.released for h in history])
+    assert history[-1].dissipated > 0
+    assert np.max(np.abs(W - lost)) <= 1e-3 * W.max()
