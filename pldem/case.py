@@ -1428,6 +1428,13 @@ def _loads(case: Case, particles: Particles) -> ExternalLoads | None:
         else:
             density = vec if f.kind == "body" else (f.density or 0.0) * vec
             forces = body_forces(particles.volumes, idx, density)
+        if not np.any(forces):
+            value = f.region if isinstance(f.region, str) else dict(zip(names, f.region))
+            raise CaseError(
+                "the face has no extent (one particle): give a point load as force",
+                f"forces[{k}].region",
+                value,
+            )
         terms.append(LoadTerm(f.name, forces, f.proportional, f.ramp))
     return ExternalLoads(tuple(terms))
 

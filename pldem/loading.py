@@ -852,9 +852,10 @@ class LoadHistoryRunner:
             f"switching to control of the loaded particles' mean displacement w = "
             f"{w0:.6g} mm (docs/model.md, Eq. 13.4)"
         )
-        log.warning("%s", text)
-        if callback:
+        if callback:  # the run log's one line
             callback("switch", {"load_factor": lam, "reason": text})
+        else:
+            log.warning("%s", text)
         return True
 
     def _target_steps(

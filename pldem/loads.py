@@ -170,14 +170,16 @@ def tributary_areas(
 ) -> Array:
     """Area (mm^2) of the face normal to ``axis`` that each particle of ``indices`` [k] carries.
 
-    The face particles are projected onto the face: in 2D (a line) each carries
-    half the distance to its neighbours along the face, an end particle its
-    radius beyond itself, times ``thickness``; in 3D each carries its Voronoi
-    share, approximated on a lattice layer by the square of the mean in-face
-    spacing of its nearest face neighbours (clipped to the radius at the edges).
-    On a square or cubic lattice every face particle gets ``spacing x
-    thickness`` (2D) or ``spacing^2`` (3D), so that a uniform traction is a
-    uniform stress next to the face.  Returns [k].
+    The face particles are projected onto the face, which spans them (from the
+    first particle centre to the last, as the body's outline does on a lattice):
+    in 2D (a line) each carries half the distance to its neighbours along the
+    face, times ``thickness``; in 3D, per tangential axis, the same half
+    distances along its row of the face layer, multiplied.  The shares add up to
+    the face's length x thickness (area); on a square or cubic lattice an
+    interior face particle carries ``spacing x thickness`` (``spacing^2``), an
+    end (edge) particle half of that, a 3D corner a quarter, like the consistent
+    nodal loads of linear finite elements: a corner has about half the bonds.
+    Returns [k].
     """
     x = positions[indices]
     dim = positions.shape[1]
@@ -186,10 +188,9 @@ def tributary_areas(
         t = x[:, tangential[0]]
         order = np.argsort(t, kind="stable")
         ts = t[order]
-        r = radii[indices][order]
         gaps = np.diff(ts)
-        left = np.concatenate([[r[0]], 0.5 * gaps])
-        right = np.concatenate([0.5 * gaps, [r[-1]]])
+        left = np.concatenate([[0.0], 0.5 * gaps])
+        right = np.concatenate([0.5 * gaps, [0.0]])
         share = np.empty(indices.size)
         share[order] = left + right
         return share * thickness
@@ -203,14 +204,10 @@ def tributary_areas(
         rows = np.round(x[:, across] / tol).astype(np.int64)
         order = np.lexsort((x[:, along], rows))
         rs, ts = rows[order], x[order, along]
-        r = radii[indices][order]
         same = rs[1:] == rs[:-1]
-        gaps = np.where(same, np.diff(ts), np.nan)
-        half = 0.5 * gaps
-        left = np.concatenate([[np.nan], half])
-        right = np.concatenate([half, [np.nan]])
-        left = np.where(np.isnan(left), r, left)
-        right = np.where(np.isnan(right), r, right)
+        half = np.where(same, 0.5 * np.diff(ts), 0.0)  # a row's ends carry one half gap
+        left = np.concatenate([[0.0], half])
+        right = np.concatenate([half, [0.0]])
         width = np.empty(indices.size)
         width[order] = left + right
         ext *= width

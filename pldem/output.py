@@ -88,11 +88,14 @@ _HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
     load_factor | - | load parameter: prescribed displacements are load_factor times the values
         of the supports (under opening control: the fraction of the final opening)
     displacement | length | prescribed displacement of the loaded set along its loading
-        component (load_factor times its value)
+        component (load_factor times its value); under load control (forces drive the run),
+        the displacement work-conjugate to the proportional forces, w = f_p . u / P: their
+        force-weighted mean displacement along them
     reaction | force | reaction of the loaded set along its loading component, at equilibrium
         after the step's fracture rounds: the force the support exerts on the body, positive
         along +axis (a set pushed towards -axis, as a beam pressed down, has negative values);
-        the peak load is the entry of largest magnitude
+        under load control the applied load, load_factor times P = sum of the magnitudes of
+        the proportional forces; the peak load is the entry of largest magnitude
     newton_iterations | - | Newton iterations of the step, over all its solves
     broken_bonds | - | bonds broken so far (cumulative; pairs never bonded, as across a
         pre-crack, not counted)
@@ -101,8 +104,8 @@ _HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
     fracture_rounds | - | bond-removal and re-equilibration rounds of the step (0 when no bond
         broke)
     broken_now | - | bonds broken in this step
-    external_work | energy | work of the prescribed displacements so far (trapezoidal rule,
-        cumulative)
+    external_work | energy | work of the prescribed displacements and forces so far
+        (trapezoidal rule, cumulative)
     dissipated | energy | energy taken by fracture so far: stored energy of removed bonds and
         the damage of softening bonds (cumulative)
     released | energy | energy lost at fixed load when bonds break, the kinetic energy a dynamic
@@ -116,7 +119,8 @@ _HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
     not_positive_definite | - | tangent matrices of the step that did not factorise
     negative_pivots | - | largest number of negative eigenvalues of a tangent in the step (with
         solver.newton.inertia; 0 otherwise)
-    opening | length | controlled opening under opening control; 0 otherwise
+    opening | length | controlled opening under opening control (the conjugate displacement w
+        under load control past its switch); 0 otherwise
     """
 )
 """Unit and meaning of the ``history.csv`` columns (docs/output.md)."""
@@ -412,7 +416,8 @@ def state_mesh(model: Model, state: State):
     Points are the current positions ``X + u`` padded to 3D (mm).  Cell blocks:
     ``vertex`` (one per particle) and ``line`` (one per intact bond).  Point
     data: ``displacement`` [n, 3] (mm), ``force`` [n, 3] (internal force, N),
-    ``reaction`` [n, 3] (internal force on prescribed DOFs, 0 elsewhere, N),
+    ``reaction`` [n, 3] (internal less prescribed force on prescribed DOFs, 0 elsewhere, N),
+    ``external_force`` [n, 3] (the prescribed forces at the state's load factor, N),
     ``damage`` [n], ``fragment`` [n] (int), ``active`` [n] (int), ``radius``
     [n] (mm) and ``stress_<ij>`` [n] (virial stress, MPa).  Cell data:
     ``stretch_ratio`` (``s / s_d``) and ``force`` (pair force, N) on lines,
@@ -424,11 +429,14 @@ def state_mesh(model: Model, state: State):
     resp, f = _response_and_force(model, state)
     reaction = np.zeros(n * dim)
     prescribed = model.layout.prescribed
-    reaction[prescribed] = f.reshape(-1)[prescribed]
+    f_ext = model.external_force(state.load_factor)
+    residual = f.reshape(-1) if f_ext is None else f.reshape(-1) - f_ext
+    reaction[prescribed] = residual[prescribed]
     point_data: dict[str, Array] = {
         "displacement": _pad3(state.u),
         "force": _pad3(f),
         "reaction": _pad3(reaction.reshape(n, dim)),
+        "external_force": _pad3(np.zeros((n, dim)) if f_ext is None else f_ext.reshape(n, dim)),
         "damage": particle_damage(model, state.intact),
         "fragment": np.asarray(state.fragment, dtype=np.int64),
         "active": state.active.astype(np.int64),

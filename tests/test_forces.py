@@ -79,11 +79,17 @@ def run(text: str, **kwargs):
     return setup, runner, history
 
 
-def row_stress(setup, state, y: float) -> float:
-    """Mean sigma_yy (MPa) of the particle row at height ``y``."""
+def section_stress(setup, state, y: float, width: float = 20.0) -> float:
+    """sigma_yy (MPa) across the section at height ``y``: the row's resultant over the width.
+
+    The row's particle stresses times their volumes over the spacing are the force
+    the section carries (N); divided by the body's width x thickness, its mean stress.
+    """
     sig = particle_stress(setup.model, state.response)
-    x = setup.model.particles.positions
-    return float(sig[np.abs(x[:, 1] - y) < 0.25, 1, 1].mean())
+    p = setup.model.particles
+    row = np.abs(p.positions[:, 1] - y) < 0.25
+    force = float((sig[row, 1, 1] * p.volumes[row]).sum()) / p.spacing
+    return force / (width * p.thickness)
 
 
 TRACTION = 0.02  # MPa: a strain of 1e-6, linear elastic
@@ -100,13 +106,17 @@ def traction_plate():
 def test_traction_is_carried_as_the_same_stress(traction_plate):
     setup, runner, history = traction_plate
     last = history[-1]
-    total = TRACTION * 21 * 1.0 * 1.0  # 21 face particles, each carrying spacing x thickness
-    assert setup.model.loads.totals()["pull"][1] == pytest.approx(total, rel=1e-12)
+    total = TRACTION * 20.0 * 1.0  # the face's width x thickness
+    forces = setup.model.loads.terms[0].forces[:, 1]
+    assert forces.sum() == pytest.approx(total, rel=1e-12)
+    top = np.flatnonzero(forces)
+    assert top.size == 21 and np.allclose(np.sort(forces[top])[2:], TRACTION)  # spacing x t
+    assert np.sort(forces[top])[:2] == pytest.approx([TRACTION / 2] * 2)  # the corners half
     # the supports hold the applied force (the pin is also a bottom particle)
     assert last.reactions["bottom"][1] == pytest.approx(-total, rel=1e-8)
     assert last.reaction == pytest.approx(total, rel=1e-12)  # the applied load of the history
-    # stress = traction in the middle of the plate
-    assert row_stress(setup, runner.states[-1], 20.0) == pytest.approx(TRACTION, rel=1e-4)
+    # stress = traction across the plate: the section's resultant over its width
+    assert section_stress(setup, runner.states[-1], 20.0) == pytest.approx(TRACTION, rel=1e-4)
 
 
 def test_traction_equals_the_displacement_that_gives_its_reaction(traction_plate):
@@ -122,7 +132,9 @@ def test_traction_equals_the_displacement_that_gives_its_reaction(traction_plate
     # the same stress inside and the same stiffness up to the loaded edge's boundary layer
     dsetup, drunner, dhist = run(case_text(TOP_DISPLACED))
     scale = history[-1].reaction / dhist[-1].reaction
-    assert scale * row_stress(dsetup, drunner.states[-1], 20.0) == pytest.approx(TRACTION, rel=1e-4)
+    assert scale * section_stress(dsetup, drunner.states[-1], 20.0) == pytest.approx(
+        TRACTION, rel=1e-4
+    )
     assert w == pytest.approx(scale * dhist[-1].displacement, rel=5e-3)
 
 

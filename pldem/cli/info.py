@@ -140,6 +140,30 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         t.add_row(escape(s.name), escape(_region(sup.region)), str(s.indices.size), comps)
     console.print(t)
     console.print()
+    if model.loads is not None:
+        t = Table(title="Forces", title_justify="left", box=None, pad_edge=False)
+        for col in (
+            "name",
+            "region",
+            "particles",
+            "given",
+            "resultant (N at full load)",
+            "scaling",
+        ):
+            t.add_column(col)
+        for term, f in zip(model.loads.terms, case.forces):
+            given = ", ".join(f"{'xyz'[c]} = {v:g}" for c, v in enumerate(f.vector) if v)
+            total = ", ".join(f"{'xyz'[c]} = {v:.6g}" for c, v in enumerate(term.forces.sum(0)))
+            scaling = "proportional" if f.proportional else f"constant (ramp {f.ramp:g})"
+            count = int(np.count_nonzero(np.any(term.forces != 0.0, axis=1)))
+            t.add_row(
+                escape(f.name), escape(_region(f.region)), str(count), f"{f.kind}: {given}",
+                total, scaling,
+            )  # fmt: skip
+        console.print(t)
+        if not np.any(model.layout.prescribed_values) and model.loads.drives:
+            console.print("load control: the load factor scales the forces (docs/model.md, 13)")
+        console.print()
 
     L = parts.spacing
     R = float(model.law.well_distance(L))
