@@ -1215,7 +1215,7 @@ SCHEMA = Table(
             [],
             "",
             "prescribed forces on particle sets: point loads, tractions, body forces "
-            "(docs/model.md, section 13)",
+            "(docs/model.md, section 12)",
         ),
         "loading": Key(_LOADING, {}, "", "load stepping"),
         "fracture": Key(FractureOptions.table(), {}, "", "bond breaking"),

@@ -468,7 +468,7 @@ class EquilibriumSolver:
         ubar = lay.prescribed_values
         v_bar = np.zeros(model.n_dofs)
         v_bar[lay.prescribed] = ubar
-        loads = model.loads  # prescribed forces: the residual is f_int - f_ext (Eq. 13.1)
+        loads = model.loads  # prescribed forces: the residual is f_int - f_ext (model.md Eq. F1)
         if control is not None:
             assert opening is not None
             c_full = control.vector(share)

@@ -75,6 +75,11 @@ class FractureOptions(Options):
 
 
 STEPPING_MODES = ("fixed", "event", "path")
+FORCE_CASCADE_ROUNDS = 50
+"""Removal rounds a cascade at fixed force may take before force control hands over to
+load control (docs/model.md, section 12): both follow the same equilibria, so switching
+early costs nothing, and a crack that runs at fixed force would otherwise be followed
+round by round until the body is cut through."""
 
 
 @dataclass(frozen=True)
@@ -326,7 +331,7 @@ class LoadHistoryRunner:
         Under displacement loading, the loaded set's prescribed displacement and
         reaction along its loading component.  Under load control (proportional
         forces drive the run), the displacement work-conjugate to the forces,
-        ``w = f_p . u / P``, and the applied load ``lambda P`` (docs/model.md, Eq. 13.4).
+        ``w = f_p . u / P``, and the applied load ``lambda P`` (docs/model.md, Eq. F4).
         """
         if self.force_driven:
             assert self.model.loads is not None
@@ -733,10 +738,12 @@ class LoadHistoryRunner:
                 self._accept(up)
                 state, hold = up, self.progress(up)
                 continue
-            if rounds >= self.fracture.max_rounds:
+            limit = self.fracture.max_rounds
+            if self._can_switch():  # at fixed force: a cascade this long is the crack running
+                limit = min(limit, FORCE_CASCADE_ROUNDS)
+            if rounds >= limit:
                 self.failure = (
-                    f"more than {self.fracture.max_rounds} bond-removal rounds at load factor "
-                    f"{state.load_factor:.6g}"
+                    f"more than {limit} bond-removal rounds at load factor {state.load_factor:.6g}"
                 )
                 return state, False, rounds, broken, iterations
             new, removed, its = self._remove_once(state, hold, diag)
@@ -820,7 +827,7 @@ class LoadHistoryRunner:
         return self.force_driven and self.control is None
 
     def _switch(self, callback: Callable[[str, dict], None] | None = None) -> bool:
-        """Hand force control over to load control past a limit point (docs/model.md, 13.4).
+        """Hand force control over to load control past a limit point (docs/model.md, Eq. F4).
 
         Force control cannot pass the peak of the load: where an increment (or the
         re-equilibration after bond removal at fixed force) fails, the run goes on
@@ -850,7 +857,7 @@ class LoadHistoryRunner:
         text = (
             f"force control cannot pass the limit point at load factor {lam:.6g} ({reason}); "
             f"switching to control of the loaded particles' mean displacement w = "
-            f"{w0:.6g} mm (docs/model.md, Eq. 13.4)"
+            f"{w0:.6g} mm (docs/model.md, Eq. F4)"
         )
         if callback:  # the run log's one line
             callback("switch", {"load_factor": lam, "reason": text})

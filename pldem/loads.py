@@ -12,7 +12,7 @@ internal force of :func:`pldem.assembly.internal_force`), and
 :meth:`ExternalLoads.rate` its derivative ``d f_ext / d lambda`` (the right-hand
 side of the bordered Newton step of a path control).  Equilibrium is
 ``f_int(u) = f_ext(lambda)`` on the free degrees of freedom (docs/model.md,
-section 13); the residual of a prescribed DOF is its support's reaction.
+section 12, Eq. F1); the residual of a prescribed DOF is its support's reaction.
 
 The per-particle distribution of a load given per set, per area or per volume
 is made by :func:`point_forces` (a total force shared equally),
@@ -241,7 +241,7 @@ class LoadControl:
     Prescribing ``w`` (mm) makes the load factor an unknown, as the opening of
     :class:`~pldem.equilibrium.OpeningControl` does: force control turns into
     displacement control of the loaded particles' force-weighted mean
-    displacement (docs/model.md, section 13, Eq. 13.4).  It has the same
+    displacement (docs/model.md, section 12, Eq. F4).  It has the same
     interface (``vector``, ``opening``) so that the bordered Newton and the load
     loop take either.
     """

@@ -264,3 +264,35 @@ def test_energy_balance_closes_past_the_peak(strip_runs):
     lost = np.array([h.energy + h.dissipated + h.released for h in history])
     assert history[-1].dissipated > 0
     assert np.max(np.abs(W - lost)) <= 1e-3 * W.max()
+
+
+def test_shipped_remote_traction_case_passes_its_peak(tmp_path):
+    """cases/plate_remote_traction.toml through the CLI, halved (20 x 40 mm: seconds)."""
+    from pathlib import Path
+
+    from pldem.cli import main
+    from pldem.output import read_csv_columns
+
+    case = Path(__file__).parent.parent / "cases" / "plate_remote_traction.toml"
+    out = tmp_path / "out"
+    half = [
+        "geometry.width=20.0",
+        "geometry.height=40.0",
+        "geometry.cracks=[{start = [6.7, 20.5], end = [13.3, 20.5]}]",
+    ]
+    args = [a for kv in half for a in ("--set", kv)]
+    assert main(["run", str(case), "-o", str(out), "-q", *args]) == 0
+    log = (out / "run.log").read_text()
+    assert "force control cannot pass the limit point" in log
+    assert log.count("switching to control of the loaded particles' mean displacement") == 1
+    h = read_csv_columns(out / "history.csv")
+    load, w = np.asarray(h["reaction"]), np.asarray(h["displacement"])
+    assert np.all(np.diff(w) > 0)
+    peak = int(np.argmax(load))
+    assert peak < load.size - 1 and load[-1] < load[peak]  # a record past the peak
+    assert 2.0 * 20.0 < load[peak] < 5.0 * 20.0  # between 2 MPa and the strength, x 20 mm
+    assert load[-1] < 0.01 * load[peak]  # cut through
+    np.testing.assert_allclose(h["reaction_bottom_y"], -load, atol=1e-6 * load[peak])
+    W = np.asarray(h["external_work"])
+    lost = np.asarray(h["energy"]) + np.asarray(h["dissipated"]) + np.asarray(h["released"])
+    assert np.max(np.abs(W - lost)) <= 1e-3 * W.max()

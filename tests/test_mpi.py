@@ -453,3 +453,21 @@ def test_decomposition_reproduces_the_many_body_force_energy_and_product():
         assert np.allclose(lresp.K[po], resp.K[share.pairs[po]], rtol=1e-12, atol=1e-9)
         energy += float(lresp.energy[po].sum())
     assert energy == pytest.approx(float(resp.energy.sum()), rel=1e-12)
+
+
+def test_force_control_and_its_switch_give_the_serial_answer(tmp_path):
+    """Prescribed forces enter the residual through the local numbering: a notched strip
+    pulled by a force on top, switching to load control past its peak, on 2 ranks."""
+    from test_forces import notched_strip
+
+    case = tmp_path / "strip.toml"
+    case.write_text(notched_strip())
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+        assert "switch at load factor" in (tmp_path / name / "run.log").read_text()
+    assert_same_history(tmp_path / "serial", tmp_path / "mpi")
+    h = read_csv_columns(tmp_path / "mpi" / "history.csv")
+    np.testing.assert_allclose(
+        h["reaction_bottom_y"][1:], -h["reaction"][1:], rtol=1e-6, atol=1e-9 * h["reaction"].max()
+    )

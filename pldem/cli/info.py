@@ -162,7 +162,9 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
             )  # fmt: skip
         console.print(t)
         if not np.any(model.layout.prescribed_values) and model.loads.drives:
-            console.print("load control: the load factor scales the forces (docs/model.md, 13)")
+            console.print(
+                "load control: the load factor scales the forces (docs/model.md, section 12)"
+            )
         console.print()
 
     L = parts.spacing
