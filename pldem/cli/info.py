@@ -152,12 +152,12 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         ):
             t.add_column(col)
         for term, f in zip(model.loads.terms, case.forces):
-            given = ", ".join(f"{'xyz'[c]} = {v:g}" for c, v in enumerate(f.vector) if v)
+            shown = ", ".join(f"{'xyz'[c]} = {v:g}" for c, v in enumerate(f.vector) if v)
             total = ", ".join(f"{'xyz'[c]} = {v:.6g}" for c, v in enumerate(term.forces.sum(0)))
             scaling = "proportional" if f.proportional else f"constant (ramp {f.ramp:g})"
             count = int(np.count_nonzero(np.any(term.forces != 0.0, axis=1)))
             t.add_row(
-                escape(f.name), escape(_region(f.region)), str(count), f"{f.kind}: {given}",
+                escape(f.name), escape(_region(f.region)), str(count), f"{f.kind}: {shown}",
                 total, scaling,
             )  # fmt: skip
         console.print(t)
@@ -244,19 +244,27 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     lf = setup.load_factors
     length = escape(case.data["units"]["length"])
     loaded = next(s for s in model.constraints if s.name == setup.loaded_set)
-    value = dict(zip(loaded.components, loaded.values))[setup.loaded_component]
     inc = np.diff(np.concatenate([[0.0], lf]))
     t = _table("Load stepping")
-    t.add_row(
-        "loaded set", escape(f"'{setup.loaded_set}', {axis} displacement {value:g} at full load")
-    )
+    loads = model.loads
+    if loads is not None and loads.drives and not np.any(model.layout.prescribed_values):
+        value = loads.magnitude()  # load control: the steps scale the forces
+        unit = escape(case.data["units"]["force"])
+        t.add_row("load", f"the proportional forces, P = {value:.6g} {unit} at full load")
+    else:
+        unit = length
+        value = dict(zip(loaded.components, loaded.values))[setup.loaded_component]
+        t.add_row(
+            "loaded set",
+            escape(f"'{setup.loaded_set}', {axis} displacement {value:g} at full load"),
+        )
     ctrl = setup.control
     if ctrl is None:
         t.add_row("steps", f"{lf.size} (load factor {lf[0]:.4g} ... {lf[-1]:.4g})")
         t.add_row(
             "increment",
             f"{inc.min():.4g} ... {inc.max():.4g} = {inc.min() * value:.4g} ... "
-            f"{inc.max() * value:.4g} {length}",
+            f"{inc.max() * value:.4g} {unit}",
         )
     else:
         t.add_row(
