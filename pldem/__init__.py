@@ -44,6 +44,8 @@ _EXPORTS = {
     "LoadHistoryRunner": "loading",
     "SteppingOptions": "loading",
     "StepRecord": "loading",
+    "ExternalLoads": "loads",
+    "LoadControl": "loads",
     "Model": "model",
     "build_model": "model",
     "LennardJonesLaw": "pair_laws",
@@ -68,6 +70,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from .equilibrium import EquilibriumSolver, NewtonOptions, OpeningControl
     from .linear_solvers import make_linear_solver
     from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions, StepRecord
+    from .loads import ExternalLoads, LoadControl
     from .model import Model, build_model
     from .pair_laws import LennardJonesLaw
     from .particles import Particles, lattice_box
@@ -102,8 +105,10 @@ __all__ = [
     "lattice_elasticity",
     "DirichletSet",
     "EquilibriumSolver",
+    "ExternalLoads",
     "FractureOptions",
     "LennardJonesLaw",
+    "LoadControl",
     "LoadHistoryRunner",
     "Model",
     "NewtonOptions",

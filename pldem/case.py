@@ -88,7 +88,14 @@ from .geometry import (
 from .homogenisation import calibrate_irregular
 from .linear_solvers import make_linear_solver, rigid_body_modes
 from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
-from .loads import ExternalLoads, LoadTerm, body_forces, point_forces, traction_forces
+from .loads import (
+    ExternalLoads,
+    LoadControl,
+    LoadTerm,
+    body_forces,
+    point_forces,
+    traction_forces,
+)
 from .memory import available_memory, estimate_memory, format_bytes, keeps_factor
 from .mesh_particles import (
     MeshBody,
@@ -303,12 +310,16 @@ class Force:
 
 @dataclass(frozen=True)
 class OpeningSpec:
-    """``[loading.control]``: points ``a``, ``b`` (mm), ``direction``, final ``opening`` (mm)."""
+    """``[loading.control]``: points ``a``, ``b`` (mm), ``direction``, final ``opening`` (mm).
+
+    ``type`` ``"load"``: the conjugate displacement of the forces (no points), final ``opening``.
+    """
 
     a: tuple[float, ...]
     b: tuple[float, ...]
     direction: tuple[float, ...]
     opening: float
+    type: str = "opening"
 
 
 @dataclass(frozen=True)
@@ -391,8 +402,8 @@ class Setup:
         Support set whose displacement/reaction is "the" load.
     loaded_component : int
         Its loading axis (0 = x, 1 = y); the calibration axis.
-    control : OpeningControl or None
-        Opening control (``[loading.control]``): then ``load_factors`` holds the
+    control : OpeningControl, LoadControl or None
+        Opening or load control (``[loading.control]``): then ``load_factors`` holds the
         target openings (mm) and the runner solves for the load factor.
     bounds : (tuple, tuple)
         Bounding box ``(lower, upper)`` of the body as given (mm): the
@@ -409,7 +420,7 @@ class Setup:
     output: OutputOptions
     loaded_set: str
     loaded_component: int = 0
-    control: OpeningControl | None = None
+    control: OpeningControl | LoadControl | None = None
     bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
 
     def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
@@ -835,18 +846,27 @@ def _sections(data: dict, text: str, source: str) -> Case:
     control = None
     if "control" in lo:
         c = lo["control"]
-        for name in ("a", "b", "direction"):
+        for name in ("a", "b", "direction") if c["type"] == "opening" else ():
             if len(c[name]) != dim:
                 raise CaseError(
                     f"needs {dim} coordinates (geometry.dim = {dim})",
                     f"loading.control.{name}",
                     c[name],
                 )
-        if not np.linalg.norm(c["direction"]) > 0:
+        if c["type"] == "load":
+            if not any(f.proportional for f in forces):
+                raise CaseError(
+                    "needs a proportional [[forces]] table (w is their conjugate displacement)",
+                    "loading.control.type",
+                    c["type"],
+                )
+            control = OpeningSpec((), (), (), c["opening"], "load")
+        elif not np.linalg.norm(c["direction"]) > 0:
             raise CaseError(
                 "must not be the zero vector", "loading.control.direction", c["direction"]
             )
-        control = OpeningSpec(tuple(c["a"]), tuple(c["b"]), tuple(c["direction"]), c["opening"])
+        else:
+            control = OpeningSpec(tuple(c["a"]), tuple(c["b"]), tuple(c["direction"]), c["opening"])
     loading = Loading(
         factors, lo.get("loaded_set"), SteppingOptions.from_data(lo, "loading"), control
     )
@@ -1381,7 +1401,9 @@ def _build_setup(case: Case) -> Setup:
     targets = np.asarray(lo.load_factors, dtype=float)
     control = None
     if lo.control is not None:
-        control = _opening_control(lo.control, particles)
+        control = (
+            LoadControl() if lo.control.type == "load" else _opening_control(lo.control, particles)
+        )
         targets = targets * lo.control.opening  # the steps are fractions of the final opening
     return Setup(
         model=model,

@@ -864,40 +864,64 @@ _SUPPORT = Table(
     rule=_support_rule,
 )
 
+
+def _control_rule(raw: dict, out: dict, key: str) -> None:
+    """The opening control names its two particles and direction; the load control none."""
+    for name in ("a", "b", "direction"):
+        if out["type"] == "opening" and name not in raw:
+            raise CaseError("required key is missing (type opening)", join(key, name))
+        if out["type"] == "load" and name in raw:
+            raise CaseError(
+                'applies only to type = "opening" (type "load" is defined by the forces)',
+                join(key, name),
+                raw[name],
+            )
+
+
 _CONTROL = Table(
     {
         "type": Key(
-            String(("opening",)),
+            String(("opening", "load")),
             "opening",
             "",
-            "the only control: the opening `n . (u_b - u_a)` between two particles",
+            "`opening`: the opening `n . (u_b - u_a)` between two particles; `load`: the "
+            "displacement work-conjugate to the proportional `[[forces]]`, `w = f_p . u / P` "
+            "(their force-weighted mean displacement, docs/model.md Eq. F4)",
         ),
         "a": Key(
             NumberList(Number()),
-            REQUIRED,
+            ABSENT,
             "mm",
             "the particle nearest to this point is one side (e.g. just below a crack mouth)",
             type_text="array of `dim` floats",
+            default_text="required with type opening",
         ),
         "b": Key(
             NumberList(Number()),
-            REQUIRED,
+            ABSENT,
             "mm",
             "the particle nearest to this point is the other side",
             type_text="array of `dim` floats",
+            default_text="required with type opening",
         ),
         "direction": Key(
             NumberList(Number()),
-            REQUIRED,
+            ABSENT,
             "-",
             "measuring direction `n` (normalised) of the opening `n . (u_b - u_a)`",
             type_text="array of `dim` floats, not zero",
+            default_text="required with type opening",
         ),
         "opening": Key(
-            POSITIVE, REQUIRED, "mm", "final opening; `steps` / `load_factors` are fractions of it"
+            POSITIVE,
+            REQUIRED,
+            "mm",
+            "final opening (type `load`: final `w`); `steps` / `load_factors` are fractions of it",
         ),
-    }
+    },
+    rule=_control_rule,
 )
+
 
 _LOADING = Table(
     {

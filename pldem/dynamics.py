@@ -553,6 +553,8 @@ class RelaxationSolver:
     def __init__(self, model: Model, options: RelaxOptions | None = None) -> None:
         from .share import serial_share
 
+        if model.loads is not None:
+            raise ValueError("dynamic relaxation does not take prescribed forces yet; use Newton")
         self.model = model
         self.share = serial_share(model)  # serial only
         self.options = options or RelaxOptions()

@@ -226,7 +226,12 @@ def strip_runs():
     text = notched_strip()
     setup, runner, history = run(text)
     w_end = history[-1].displacement
-    reference = run(text, load_factors=np.linspace(0.0, w_end, 41)[1:], control=LoadControl())
+    # the same strip under control of w from the start: [loading.control] type = "load"
+    controlled = text.replace("steps = 20\n", "steps = 40\n") + (
+        f'[loading.control]\ntype = "load"\nopening = {w_end!r}\n'
+    )
+    reference = run(controlled)
+    assert isinstance(reference[0].control, LoadControl)
     return (setup, runner, history), reference
 
 
@@ -296,3 +301,44 @@ def test_shipped_remote_traction_case_passes_its_peak(tmp_path):
     W = np.asarray(h["external_work"])
     lost = np.asarray(h["energy"]) + np.asarray(h["dissipated"]) + np.asarray(h["released"])
     assert np.max(np.abs(W - lost)) <= 1e-3 * W.max()
+
+
+def test_tractions_on_3d_faces_resolve_to_traction_times_area():
+    """A 6 x 10 x 4 mm box: a proportional pull on top, a constant pressure on the front."""
+    text = """
+[material]
+E = 2.0e4
+tensile_strength = 5.0
+[particles]
+arrangement = "simple_cubic"
+spacing = 1.0
+[geometry]
+dim = 3
+lower = [0.0, 0.0, 0.0]
+upper = [6.0, 10.0, 4.0]
+[[supports]]
+name = "bottom"
+region = "bottom"
+fixed = ["x", "y", "z"]
+[[forces]]
+name = "pull"
+region = "top"
+traction = { y = 0.01 }
+[[forces]]
+name = "side"
+region = "front"
+traction = { z = -0.002 }
+scaling = "constant"
+[loading]
+steps = 2
+[fracture]
+enabled = false
+"""
+    setup, _, history = run(text)
+    totals = setup.model.loads.totals()
+    np.testing.assert_allclose(totals["pull"], [0.0, 0.01 * 6 * 4, 0.0], atol=1e-15)
+    np.testing.assert_allclose(totals["side"], [0.0, 0.0, -0.002 * 6 * 10], atol=1e-15)
+    pull = setup.model.loads.terms[0].forces[:, 1]
+    # interior, edge and corner particles of the face carry 1, 1/2 and 1/4 of spacing^2
+    assert sorted(set(np.round(pull[pull > 0] / 0.01, 12))) == [0.25, 0.5, 1.0]
+    np.testing.assert_allclose(history[-1].reactions["bottom"], [0.0, -0.24, 0.12], atol=1e-9)

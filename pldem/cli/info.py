@@ -22,6 +22,7 @@ from rich.table import Table
 from ..bonds import CutCause
 from ..calibration import fracture_properties
 from ..case import Case, CaseError, Setup, build_setup, read_case
+from ..equilibrium import OpeningControl
 from ..homogenisation import CALIBRATION_SEEDS, default_cells
 from ..memory import (
     BYTES_PER_ENTRY,
@@ -267,11 +268,11 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
             f"{inc.max() * value:.4g} {unit}",
         )
     else:
-        t.add_row(
-            "control",
-            f"opening of particles {ctrl.a} -> {ctrl.b} along {tuple(ctrl.direction)}; "
-            "the load factor is solved for",
-        )
+        if isinstance(ctrl, OpeningControl):
+            what = f"opening of particles {ctrl.a} -> {ctrl.b} along {tuple(ctrl.direction)}"
+        else:
+            what = "the displacement w conjugate to the proportional forces (Eq. F4)"
+        t.add_row("control", f"{what}; the load factor is solved for")
         t.add_row("steps", f"{lf.size} (opening {lf[0]:.4g} ... {lf[-1]:.4g} {length})")
     st = setup.stepping
     t.add_row(
