@@ -478,6 +478,18 @@ class RunSession:
         """
         return int(np.searchsorted(self.targets, load_factor + 1e-15, side="right"))
 
+    def targets_done(self, state: State) -> int:
+        """Targets reached at ``state``, for the progress display.
+
+        Past a switch from force to load control (docs/model.md, section 12) the runner's
+        targets are values of ``w``: the count is of those left, from the end.
+        """
+        p = self.runner.progress(state)
+        if self.runner.switched is None:
+            return self.next_target(p)
+        left = int(np.count_nonzero(self.runner.targets > p + 1e-15))
+        return max(0, self.targets.size - left)
+
     def at_boundary(self, load_factor: float) -> bool:
         """Whether ``load_factor`` is one of the targets (or the start, 0)."""
         k = self.next_target(load_factor)
@@ -790,7 +802,7 @@ class RunSession:
                     progress.step(
                         st.step,
                         st.load_factor,
-                        self.next_target(self.runner.progress(st)),
+                        self.targets_done(st),
                         rec.newton_iterations,
                         rec.broken_bonds,
                         rec.reaction,
