@@ -342,3 +342,15 @@ enabled = false
     # interior, edge and corner particles of the face carry 1, 1/2 and 1/4 of spacing^2
     assert sorted(set(np.round(pull[pull > 0] / 0.01, 12))) == [0.25, 0.5, 1.0]
     np.testing.assert_allclose(history[-1].reactions["bottom"], [0.0, -0.24, 0.12], atol=1e-9)
+
+
+def test_info_lists_the_forces_and_the_load(capsys):
+    from pathlib import Path
+
+    from pldem.cli import info
+
+    case = Path(__file__).parent.parent / "cases" / "plate_remote_traction.toml"
+    assert info.main([str(case)]) == 0
+    out = capsys.readouterr().out
+    assert "Forces" in out and "traction: y = 5" in out
+    assert "P = 200 N at full load" in out  # 5 MPa x 40 mm x 1 mm
