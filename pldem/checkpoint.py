@@ -60,7 +60,7 @@ class CheckpointError(ValueError):
 def fingerprint(model: Model, load_factors: NDArray[np.float64], options: str = "") -> str:
     """SHA-256 over everything that fixes the computed history of ``model``.
 
-    Covers particles, pair table, pair-law constants, constraints, the target
+    Covers particles, pair table, pair-law constants, constraints, prescribed forces, the target
     load factors and ``options`` (the repr of the solver, fracture, stepping and
     control settings), so a case edited after the checkpoint is detected even
     when it has the same particle and pair counts.
@@ -78,6 +78,10 @@ def fingerprint(model: Model, load_factors: NDArray[np.float64], options: str = 
     add(np.array([law.K0, law.n, law.critical_strain, law.contact_exponent, float(model.contact)]))
     add(model.layout.prescribed)
     add(model.layout.prescribed_values)
+    if model.loads is not None:  # prescribed forces: their fields and how they scale
+        for t in model.loads.terms:
+            add(t.forces)
+            add(np.array([float(t.proportional), t.ramp]))
     add(np.asarray(load_factors, dtype=float))
     h.update(options.encode())
     return h.hexdigest()

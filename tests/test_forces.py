@@ -354,3 +354,29 @@ def test_info_lists_the_forces_and_the_load(capsys):
     out = capsys.readouterr().out
     assert "Forces" in out and "traction: y = 5" in out
     assert "P = 200 N at full load" in out  # 5 MPa x 40 mm x 1 mm
+
+
+def test_a_run_interrupted_past_the_switch_resumes_to_the_same_history(tmp_path):
+    """Checkpoints stop at the last target before the switch; a resume switches again."""
+    from _runs import DETERMINISTIC_LINEAR
+
+    from pldem.checkpoint import load_checkpoint
+    from pldem.cli import run as run_cli
+
+    text = notched_strip().replace(
+        "[fracture]", f"[solver]\nlinear = {DETERMINISTIC_LINEAR}\n[fracture]"
+    )
+    case = tmp_path / "strip.toml"
+    case.write_text(text)
+    assert run_cli.main([str(case), "-o", str(tmp_path / "ref"), "-q"]) == 0
+
+    def stop(rec, state):
+        if rec.step == 20:  # past the switch (a dozen steps in)
+            raise KeyboardInterrupt
+
+    out = tmp_path / "out"
+    assert run_cli.main([str(case), "-o", str(out), "-q"], step_hook=stop) == 130
+    assert load_checkpoint(out / "checkpoint.npz").state.step < 13
+    assert run_cli.main([str(case), "-o", str(out), "-q", "--resume"]) == 0
+    for name in ("history.csv", "removals.csv", "result.pvd"):
+        assert (out / name).read_text() == (tmp_path / "ref" / name).read_text(), name
