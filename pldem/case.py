@@ -67,6 +67,7 @@ from .case_schema import (
     Material,
     OutputOptions,
     Potential,
+    force_kind,
     printable,
     validate,
 )
@@ -87,6 +88,14 @@ from .geometry import (
 from .homogenisation import calibrate_irregular
 from .linear_solvers import make_linear_solver, rigid_body_modes
 from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
+from .loads import (
+    ExternalLoads,
+    LoadControl,
+    LoadTerm,
+    body_forces,
+    point_forces,
+    traction_forces,
+)
 from .memory import available_memory, estimate_memory, format_bytes, keeps_factor
 from .mesh_particles import (
     MeshBody,
@@ -119,6 +128,7 @@ __all__ = [
     "Case",
     "CaseError",
     "Crack",
+    "Force",
     "Geometry",
     "Hole",
     "Loading",
@@ -278,13 +288,38 @@ class Support:
 
 
 @dataclass(frozen=True)
+class Force:
+    """One ``[[forces]]`` table.
+
+    ``region`` is ``"all"``, a face/edge/corner name or a box (as :class:`Support`);
+    ``kind`` one of ``force`` (N, total), ``traction`` (MPa), ``body`` (N/mm^3) and
+    ``gravity`` (mm/s^2, with ``density`` t/mm^3); ``vector`` [dim] its value at full
+    load; ``proportional`` the scaling; ``ramp`` the load factor by which a constant
+    force is fully applied; ``normal`` the face axis of a traction (0 = x, 1 = y, 2 = z).
+    """
+
+    name: str
+    region: str | tuple[float, ...]
+    kind: str
+    vector: tuple[float, ...]
+    proportional: bool = True
+    ramp: float = 0.0
+    density: float | None = None
+    normal: int | None = None
+
+
+@dataclass(frozen=True)
 class OpeningSpec:
-    """``[loading.control]``: points ``a``, ``b`` (mm), ``direction``, final ``opening`` (mm)."""
+    """``[loading.control]``: points ``a``, ``b`` (mm), ``direction``, final ``opening`` (mm).
+
+    ``type`` ``"load"``: the conjugate displacement of the forces (no points), final ``opening``.
+    """
 
     a: tuple[float, ...]
     b: tuple[float, ...]
     direction: tuple[float, ...]
     opening: float
+    type: str = "opening"
 
 
 @dataclass(frozen=True)
@@ -343,6 +378,7 @@ class Case:
     solver: Solver
     output: OutputOptions
     overrides: tuple[Override, ...] = ()
+    forces: tuple[Force, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -366,8 +402,8 @@ class Setup:
         Support set whose displacement/reaction is "the" load.
     loaded_component : int
         Its loading axis (0 = x, 1 = y); the calibration axis.
-    control : OpeningControl or None
-        Opening control (``[loading.control]``): then ``load_factors`` holds the
+    control : OpeningControl, LoadControl or None
+        Opening or load control (``[loading.control]``): then ``load_factors`` holds the
         target openings (mm) and the runner solves for the load factor.
     bounds : (tuple, tuple)
         Bounding box ``(lower, upper)`` of the body as given (mm): the
@@ -384,7 +420,7 @@ class Setup:
     output: OutputOptions
     loaded_set: str
     loaded_component: int = 0
-    control: OpeningControl | None = None
+    control: OpeningControl | LoadControl | None = None
     bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
 
     def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
@@ -794,9 +830,11 @@ def _sections(data: dict, text: str, source: str) -> Case:
         )
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
-    if all(s.max_value == 0.0 for s in supports):
+    forces = _forces(data, dim)
+    if all(s.max_value == 0.0 for s in supports) and not forces:
         raise CaseError(
-            "no support prescribes a non-zero displacement, so nothing loads the body",
+            "no support prescribes a non-zero displacement and no force is given, so nothing "
+            "loads the body",
             "supports",
         )
 
@@ -808,18 +846,27 @@ def _sections(data: dict, text: str, source: str) -> Case:
     control = None
     if "control" in lo:
         c = lo["control"]
-        for name in ("a", "b", "direction"):
+        for name in ("a", "b", "direction") if c["type"] == "opening" else ():
             if len(c[name]) != dim:
                 raise CaseError(
                     f"needs {dim} coordinates (geometry.dim = {dim})",
                     f"loading.control.{name}",
                     c[name],
                 )
-        if not np.linalg.norm(c["direction"]) > 0:
+        if c["type"] == "load":
+            if not any(f.proportional for f in forces):
+                raise CaseError(
+                    "needs a proportional [[forces]] table (w is their conjugate displacement)",
+                    "loading.control.type",
+                    c["type"],
+                )
+            control = OpeningSpec((), (), (), c["opening"], "load")
+        elif not np.linalg.norm(c["direction"]) > 0:
             raise CaseError(
                 "must not be the zero vector", "loading.control.direction", c["direction"]
             )
-        control = OpeningSpec(tuple(c["a"]), tuple(c["b"]), tuple(c["direction"]), c["opening"])
+        else:
+            control = OpeningSpec(tuple(c["a"]), tuple(c["b"]), tuple(c["direction"]), c["opening"])
     loading = Loading(
         factors, lo.get("loaded_set"), SteppingOptions.from_data(lo, "loading"), control
     )
@@ -851,7 +898,38 @@ def _sections(data: dict, text: str, source: str) -> Case:
         fracture=FractureOptions.from_data(data["fracture"], "fracture"),
         solver=Solver(linear_spec, NewtonOptions.from_data(sv["newton"], "solver.newton")),
         output=OutputOptions.from_data(data["output"], "output"),
+        forces=forces,
     )
+
+
+def _forces(data: dict, dim: int) -> tuple[Force, ...]:
+    """The typed ``[[forces]]`` tables of validated ``data``."""
+    out = []
+    for f in data.get("forces", []):
+        region = f["region"]
+        if isinstance(region, dict):
+            region = tuple(region[f"{a}{e}"] for a in COMPONENTS[:dim] for e in ("min", "max"))
+        kind = force_kind(f)
+        vector = tuple(float(f[kind].get(c, 0.0)) for c in COMPONENTS[:dim])
+        normal = None
+        if "normal" in f:
+            normal = COMPONENTS.index(f["normal"])
+        elif kind == "traction":
+            assert isinstance(region, str)
+            normal = next(d for d, pair in enumerate(FACE_NAMES) if region in pair)
+        out.append(
+            Force(
+                f["name"],
+                region,
+                kind,
+                vector,
+                f["scaling"] == "proportional",
+                float(f["ramp"]),
+                f.get("density"),
+                normal,
+            )
+        )
+    return tuple(out)
 
 
 def _core(key: str, factory: Any, *args: Any) -> Any:
@@ -1254,6 +1332,9 @@ def _build_setup(case: Case) -> Setup:
     constraints = _constraints(case, particles)
     _check_rigid_modes(constraints, particles)
     _, loaded_name, axis = _loaded(case)
+    loads = _loads(case, particles)
+    if loads is not None and all(s.max_value == 0.0 for s in case.supports):
+        axis = _force_axis(case)  # load control: the forces set the loading axis
     _check_lattice_stable(case, spacing)
     mat, pot, ps = case.material, case.potential, case.particles
     # the arguments every calibration takes after E and its strength
@@ -1309,6 +1390,7 @@ def _build_setup(case: Case) -> Setup:
         pot.contact,
         cal.volumetric_modulus,
         cal.reference_weight or None,
+        loads,
     )
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)
@@ -1316,7 +1398,9 @@ def _build_setup(case: Case) -> Setup:
     targets = np.asarray(lo.load_factors, dtype=float)
     control = None
     if lo.control is not None:
-        control = _opening_control(lo.control, particles)
+        control = (
+            LoadControl() if lo.control.type == "load" else _opening_control(lo.control, particles)
+        )
         targets = targets * lo.control.opening  # the steps are fractions of the final opening
     return Setup(
         model=model,
@@ -1332,6 +1416,52 @@ def _build_setup(case: Case) -> Setup:
         control=control,
         bounds=_body_bounds(g, mesh),
     )
+
+
+def _loads(case: Case, particles: Particles) -> ExternalLoads | None:
+    """The prescribed forces of ``case`` on ``particles`` (None without ``[[forces]]``).
+
+    Raises :class:`CaseError` for a region that selects no particle.
+    """
+    if not case.forces:
+        return None
+    n, dim = particles.count, particles.dim
+    names = [f"{a}{e}" for a in COMPONENTS[:dim] for e in ("min", "max")]
+    terms = []
+    for k, f in enumerate(case.forces):
+        if f.region == "all":
+            idx = np.arange(n, dtype=np.int64)
+        else:
+            idx = _region_indices(particles, f.region, particles.spacing)
+        if idx.size == 0:
+            value: Any = f.region if isinstance(f.region, str) else dict(zip(names, f.region))
+            raise CaseError("selects no particle", f"forces[{k}].region", value)
+        vec = np.asarray(f.vector, dtype=float)
+        if f.kind == "force":
+            forces = point_forces(n, idx, vec)
+        elif f.kind == "traction":
+            assert f.normal is not None
+            forces = traction_forces(
+                particles.positions, particles.radii, idx, f.normal, vec, particles.thickness
+            )
+        else:
+            density = vec if f.kind == "body" else (f.density or 0.0) * vec
+            forces = body_forces(particles.volumes, idx, density)
+        if not np.any(forces):
+            value = f.region if isinstance(f.region, str) else dict(zip(names, f.region))
+            raise CaseError(
+                "the face has no extent (one particle): give a point load as force",
+                f"forces[{k}].region",
+                value,
+            )
+        terms.append(LoadTerm(f.name, forces, f.proportional, f.ramp))
+    return ExternalLoads(tuple(terms))
+
+
+def _force_axis(case: Case) -> int:
+    """The loading axis of a force-driven case: the largest component of its first driving force."""
+    driving = [f for f in case.forces if f.proportional] or list(case.forces)
+    return int(np.argmax(np.abs(np.asarray(driving[0].vector))))
 
 
 def _opening_control(spec: OpeningSpec, particles: Particles) -> OpeningControl:

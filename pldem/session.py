@@ -478,6 +478,18 @@ class RunSession:
         """
         return int(np.searchsorted(self.targets, load_factor + 1e-15, side="right"))
 
+    def targets_done(self, state: State) -> int:
+        """Targets reached at ``state``, for the progress display.
+
+        Past a switch from force to load control (docs/model.md, section 12) the runner's
+        targets are values of ``w``: the count is of those left, from the end.
+        """
+        p = self.runner.progress(state)
+        if self.runner.switched is None:
+            return self.next_target(p)
+        left = int(np.count_nonzero(self.runner.targets > p + 1e-15))
+        return max(0, self.targets.size - left)
+
     def at_boundary(self, load_factor: float) -> bool:
         """Whether ``load_factor`` is one of the targets (or the start, 0)."""
         k = self.next_target(load_factor)
@@ -490,6 +502,8 @@ class RunSession:
         and the load path are gathered (rank 0 keeps them).
         """
         progress = self.runner.progress(state)
+        if self.runner.switched is not None:
+            return  # past the switch to load control a resume redoes it from the last mark
         if self.at_boundary(progress):
             st = self.runner.global_state(state).without_caches()
             self.resume_point = ResumePoint(
@@ -788,7 +802,7 @@ class RunSession:
                     progress.step(
                         st.step,
                         st.load_factor,
-                        self.next_target(self.runner.progress(st)),
+                        self.targets_done(st),
                         rec.newton_iterations,
                         rec.broken_bonds,
                         rec.reaction,
