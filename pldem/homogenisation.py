@@ -814,14 +814,27 @@ def calibrate_irregular(
     tail = 0.0
     if fracture_energy is not None:
         g = float(np.mean([c.fracture_ratio for c in consts])) * spacing * scale
-        peak_over_quantile = partial(
-            _peak_over_quantile, arrangement, float(disorder), float(horizon), float(n),
-            int(axis), dim, int(seeds[0]), int(round(PEAK_SAMPLE_SCALE * cells)), ratio, W_ref,
-            softening,
-        )  # fmt: skip
+        over = [
+            partial(
+                _peak_over_quantile,
+                arrangement,
+                float(disorder),
+                float(horizon),
+                float(n),
+                int(axis),
+                dim,
+                int(seed),
+                int(cells),
+                ratio,
+                W_ref,
+                softening,
+            )  # fmt: skip
+            for seed in seeds
+        ]
         tail, ec = _softening_tail(
             tensile_strength, fracture_energy, g, K0, float(n), softening,
-            lambda t: P1 * peak_over_quantile(t) if t > 0.0 else P1, spacing, youngs_modulus,
+            lambda t: P1 * float(np.mean([f(t) for f in over])) if t > 0.0 else P1,
+            spacing, youngs_modulus,
         )  # fmt: skip
     check_peak_strain(ec, tensile_strength, youngs_modulus, n)
     if not ec >= MIN_CRITICAL_STRAIN:
@@ -857,17 +870,6 @@ def calibrate_irregular(
     return cal
 
 
-PEAK_SAMPLE_SCALE = 1.5
-"""Side of the one sample whose peak stress with softening bonds is measured, over the
-calibration samples' (48 spacings in 2D).
-
-The peak over the 1 % quantile stress of :func:`uniaxial_strength` is a bulk ratio, but
-it scatters more than the quantile between small samples: 1.035 to 1.070 over ten
-samples of 32 spacings (perturbed square, exponential tail 5.3 R), 1.052 to 1.055 over
-four of 48.  One large sample gives it, for about the cost of two small ones; the
-quantile stress stays the mean of the six calibration samples."""
-
-
 @lru_cache(maxsize=64)
 @persistent(_SOURCES)
 def _peak_over_quantile(
@@ -877,7 +879,11 @@ def _peak_over_quantile(
 ) -> float:  # fmt: skip
     """Peak stress with the softening branch ``tail`` over the (brittle) quantile stress.
 
-    Of the sample of ``seed`` with ``cells`` spacings a side.
+    Of the sample of ``seed`` with ``cells`` spacings a side.  The ratio is a bulk
+    property only on average: it scatters more than the quantile between samples
+    (1.039 to 1.054 over the six calibration samples of 32 spacings, perturbed
+    square, exponential tail 5.3 R; 1.021 to 1.055 over eight of 48), so the
+    calibration takes the mean over all its samples.
     """
     s = _unit_sample(arrangement, seed, disorder, horizon, dim, cells)
     term = sample_term(s, modulus_ratio, reference_weight)
