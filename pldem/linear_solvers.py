@@ -402,14 +402,7 @@ class CholmodSolver(LinearSolver):
             col, start = col + k, hi
         self._stale = stale
 
-    def __call__(
-        self,
-        A: sp.spmatrix,
-        b: Array,
-        near_nullspace: Array | None = None,
-        rtol: float | None = None,
-    ) -> Array:
-        """Solve ``A x = b`` (see :class:`~pldem.solver_interface.LinearSolver`)."""
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
         A = sp.csc_matrix(A)
         x = self._try_reuse(A, b, rtol)
         if x is not None:
@@ -438,14 +431,7 @@ class SuperLUSolver(LinearSolver):
             raise ValueError(f"splu permc_spec {permc_spec!r} unknown; choose one of {choices}")
         self.permc_spec = permc_spec
 
-    def __call__(
-        self,
-        A: sp.spmatrix,
-        b: Array,
-        near_nullspace: Array | None = None,
-        rtol: float | None = None,
-    ) -> Array:
-        """Solve ``A x = b`` (see :class:`~pldem.solver_interface.LinearSolver`)."""
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
         t0 = time.perf_counter()
         try:
             lu = spla.splu(sp.csc_matrix(A), permc_spec=self.permc_spec)
@@ -497,21 +483,14 @@ class AMGSolver(LinearSolver):
         self._age = 0
         self._source: tuple[Array, Array] | None = None  # (values, near-nullspace) of _ml
 
-    def __call__(
-        self,
-        A: sp.spmatrix,
-        b: Array,
-        near_nullspace: Array | None = None,
-        rtol: float | None = None,
-    ) -> Array:
-        """Solve ``A x = b`` (see :class:`~pldem.solver_interface.LinearSolver`)."""
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
         import pyamg
 
         A = sp.csr_matrix(A)
         t0 = time.perf_counter()
         stale = self._ml is None or self._age >= self.rebuild_every
         if stale or self._ml.levels[0].A.shape != A.shape:
-            B = near_nullspace if near_nullspace is not None else np.ones((A.shape[0], 1))
+            B = modes if modes is not None else np.ones((A.shape[0], 1))
             self._ml = pyamg.smoothed_aggregation_solver(A, B=B, symmetry="symmetric")
             self._age = 0
             if self.rebuild_every > 1:  # a kept hierarchy must be rebuildable on resume
@@ -582,19 +561,13 @@ class _AutoFallback(LinearSolver):
         self._amg: AMGSolver | None = None
         self.stats = self._lu.stats
 
-    def __call__(
-        self,
-        A: sp.spmatrix,
-        b: Array,
-        near_nullspace: Array | None = None,
-        rtol: float | None = None,
-    ) -> Array:
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
         if A.shape[0] <= self.amg_above:
             return self._lu(A, b)
         if self._amg is None:
             self._amg = AMGSolver()
             self.stats = self._amg.stats
-        return self._amg(A, b, near_nullspace, rtol)
+        return self._amg(A, b, modes, rtol)
 
     def describe(self) -> str:
         return f"auto fallback (splu up to {self.amg_above} unknowns, amg above)"

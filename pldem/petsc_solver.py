@@ -281,18 +281,12 @@ class PetscSolver(LinearSolver):
         return self._mat
 
     # -- LinearSolver interface ---------------------------------------------------
-    def __call__(
-        self,
-        A: sp.spmatrix,
-        b: Array,
-        near_nullspace: Array | None = None,
-        rtol: float | None = None,
-    ) -> Array:
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
         """Solve the SciPy system ``A x = b`` on one process (a SeqAIJ copy of ``A``)."""
         if self.comm.getSize() != 1:
             raise LinearSolveError("a scipy matrix is a serial system: use COMM_SELF")
         mat = self._serial_matrix(A)
-        self.near_nullspace(mat, near_nullspace)
+        self.near_nullspace(mat, modes)
         self._b.getArray()[:] = b
         self._x.set(0.0)
         self.solve_petsc(mat, self._b, self._x, rtol)

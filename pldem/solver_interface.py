@@ -58,7 +58,15 @@ class LinearSolver:
         near_nullspace: Array | None = None,
         rtol: float | None = None,
     ) -> Array:
-        """Solve ``A x = b`` to the relative residual ``rtol`` (None: the solver's best)."""
+        """Solve ``A x = b`` to the relative residual ``rtol`` (None: the solver's best).
+
+        ``near_nullspace`` [f, k]: the rigid-body modes, for the solvers that
+        use them (AMG, PETSc's GAMG); the others ignore it.
+        """
+        return self._solve(A, b, near_nullspace, rtol)
+
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
+        """What a solver does on a call (the signature is the base class's, once)."""
         raise NotImplementedError
 
     def describe(self) -> str:
