@@ -31,6 +31,7 @@ Errors: a tangent that is not positive definite raises
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -72,11 +73,7 @@ class TangentSystem(Protocol):
         ...
 
     def begin(
-        self,
-        u: Array,
-        intact: BoolArray,
-        active: BoolArray,
-        max_elongation: Array | None = None,
+        self, u: Array, intact: BoolArray, active: BoolArray, max_elongation: Array | None = None
     ) -> None:
         """A Newton solve starts at local ``u`` [n_local, dim].
 
@@ -142,24 +139,14 @@ def many_body_operator(
     return product
 
 
-def flexible_cg(
-    product: Callable[[Array], Array],
-    precondition: Callable[[Array], Array],
-    rhs: Array,
-    share: Share,
-    owned: BoolArray | None,
-    rtol: float | None,
-    stats: dict[str, Any],
-) -> Array:
-    """Flexible (Polak-Ribiere) preconditioned CG for the tangent with the many-body term.
+@dataclass(frozen=True)
+class WholeTangent:
+    """The tangent with the many-body term, as the flexible Krylov methods use it.
 
-    The pair tangent is the whole one minus ``G^T D G`` (:mod:`pldem.many_body`),
-    a perturbation of relative size ``|kappa| / (dim^2 K_pair)``, so a few
-    iterations suffice; the preconditioner is the pair tangent's own solver,
-    asked for a loose tolerance, hence the flexible form.  The serial and the
-    distributed systems both call it.
+    For :func:`flexible_cg` and :func:`flexible_gmres`, on vectors ``[f_local]``;
+    the serial and the distributed systems both build one.
 
-    Parameters
+    Attributes
     ----------
     product : callable
         ``v [f_local] -> A v`` with the whole tangent; read on the owned entries.
@@ -168,13 +155,34 @@ def flexible_cg(
         that reads ``r`` on the owned entries and returns ``z`` on every local
         entry (owned and ghost), so the search directions, and the solution,
         carry their ghost values and ``product`` needs no exchange of its own.
-    rhs : ndarray, shape [f_local]
-        Read on the owned entries.
     share : Share
         The reductions (:meth:`~pldem.share.Share.dot`,
         :meth:`~pldem.share.Share.norm`): a serial share's are the plain numpy ones.
     owned : ndarray of bool, shape [f_local], or None
         The entries this process counts (``Share.free_owned``; None: all).
+    """
+
+    product: Callable[[Array], Array]
+    precondition: Callable[[Array], Array]
+    share: Share
+    owned: BoolArray | None
+
+
+def flexible_cg(
+    tangent: WholeTangent, rhs: Array, rtol: float | None, stats: dict[str, Any]
+) -> Array:
+    """Flexible (Polak-Ribiere) preconditioned CG for the tangent with the many-body term.
+
+    The pair tangent is the whole one minus ``G^T D G`` (:mod:`pldem.many_body`),
+    a perturbation of relative size ``|kappa| / (dim^2 K_pair)``, so a few
+    iterations suffice; the preconditioner is the pair tangent's own solver,
+    asked for a loose tolerance, hence the flexible form.
+
+    Parameters
+    ----------
+    tangent : WholeTangent
+    rhs : ndarray, shape [f_local]
+        Read on the owned entries.
     rtol : float or None
         Relative residual asked (None: 1e-11), never below 1e-14.
     stats : dict
@@ -193,6 +201,8 @@ def flexible_cg(
     """
     from .linear_solvers import LinearSolveError, NotPositiveDefiniteError
 
+    product, precondition = tangent.product, tangent.precondition
+    share, owned = tangent.share, tangent.owned
     tol = (1e-11 if rtol is None else max(rtol, 1e-14)) * share.norm(rhs, owned)
     x = np.zeros_like(rhs)
     r = rhs.copy()
@@ -221,21 +231,14 @@ def flexible_cg(
 
 
 def flexible_gmres(
-    product: Callable[[Array], Array],
-    precondition: Callable[[Array], Array],
-    rhs: Array,
-    share: Share,
-    owned: BoolArray | None,
-    rtol: float = 1e-12,
-    restart: int = 50,
-    cycles: int = 2,
+    tangent: WholeTangent, rhs: Array, rtol: float = 1e-12, restart: int = 50, cycles: int = 2
 ) -> Array:
     """Right-preconditioned restarted GMRES (flexible): the direct fallback with the term.
 
-    For a tangent of any sign (the last resort of the Newton solver): ``product``,
-    ``precondition`` (an LU of the pair tangent), ``rhs``, ``share`` and
-    ``owned`` as in :func:`flexible_cg`; the preconditioned directions
-    ``z_k`` carry their ghost values, so the solution does.  Stops when the
+    For a tangent of any sign (the last resort of the Newton solver), its
+    ``precondition`` an LU of the pair tangent; ``rhs`` as in :func:`flexible_cg`.
+    The preconditioned directions ``z_k`` carry their ghost values, so the
+    solution does.  Stops when the
     residual is ``rtol`` of ``|rhs|`` or after ``cycles`` restarts of
     ``restart`` iterations, and returns the last iterate [f_local] either way
     (the caller's line search judges it).  The pair part's LU leaves a
@@ -244,6 +247,8 @@ def flexible_gmres(
     past 100 the pair tangent is near singular and more iterations (20 cycles
     once) only made a failed Newton step cost minutes.
     """
+    product, precondition = tangent.product, tangent.precondition
+    share, owned = tangent.share, tangent.owned
     x = np.zeros_like(rhs)
     tol = rtol * share.norm(rhs, owned)
     for _ in range(cycles):
@@ -323,11 +328,7 @@ class SerialSystem:
 
     # -- the kept factor --------------------------------------------------------
     def begin(
-        self,
-        u: Array,
-        intact: BoolArray,
-        active: BoolArray,
-        max_elongation: Array | None = None,
+        self, u: Array, intact: BoolArray, active: BoolArray, max_elongation: Array | None = None
     ) -> None:
         """Take the bonds broken since the last factorisation out of the kept factor.
 
@@ -468,9 +469,8 @@ class SerialSystem:
 
         before = self.linear_solver.stats.get("factorizations", 0)
         try:
-            return flexible_cg(
-                product, precondition, rhs, self._share, None, rtol, self.linear_solver.stats
-            )
+            tangent = WholeTangent(product, precondition, self._share, None)
+            return flexible_cg(tangent, rhs, rtol, self.linear_solver.stats)
         finally:
             self._solved(before)
 
@@ -488,7 +488,7 @@ class SerialSystem:
 
         A, product = self._many_body_product(0.0)
         lu = spla.splu(A.tocsc())
-        return flexible_gmres(product, lu.solve, rhs, self._share, None)
+        return flexible_gmres(WholeTangent(product, lu.solve, self._share, None), rhs)
 
     def negative_pivots(self) -> int:
         """Negative eigenvalues of the last assembled tangent (LDL^T, Sylvester)."""

@@ -38,6 +38,7 @@ from ..assembly import PairResponse, TangentPattern
 from ..linear_solvers import rigid_body_modes
 from ..linear_system import (
     MANY_BODY_PRECONDITIONER_RTOL,
+    WholeTangent,
     flexible_cg,
     flexible_gmres,
     many_body_operator,
@@ -172,17 +173,20 @@ class DistributedSystem:
             return self._solve_many_body(rhs, rtol)
         return self._solve(rhs, self.linear_solver, rtol)
 
-    def _product(self) -> Callable[[Array], Array]:
-        """Product with the whole tangent (the set pair matrix plus the many-body term).
+    def _whole_tangent(self, precondition: Callable[[Array], Array]) -> WholeTangent:
+        """The whole tangent (the set pair matrix plus the many-body term) over the ranks.
 
-        The local CSC matrix of the set values: its rows of owned DOFs are
-        complete, and so is the many-body part there, given the ghost values of
-        the argument (the second ghost ring, :mod:`pldem.parallel.decomposition`).
+        Its product uses the local CSC matrix of the set values: its rows of owned
+        DOFs are complete, and so is the many-body part there, given the ghost
+        values of the argument (the second ghost ring,
+        :mod:`pldem.parallel.decomposition`).
         """
         assert self._data is not None and self._resp is not None, "assemble() first"
         pat = self.pattern
         A = sp.csc_matrix((self._data, pat.indices, pat.indptr), shape=(pat.n, pat.n))
-        return many_body_operator(self.dec.share.model, A, self._resp, self._active)
+        share = self.dec.share
+        product = many_body_operator(share.model, A, self._resp, self._active)
+        return WholeTangent(product, precondition, share, share.free_owned)
 
     def _solve_many_body(self, rhs: Array, rtol: float | None) -> Array:
         """:func:`~pldem.linear_system.flexible_cg` over the ranks.
@@ -190,20 +194,11 @@ class DistributedSystem:
         The PETSc solver of the pair tangent is the preconditioner; its solutions
         carry the ghost values the product needs.
         """
-        share = self.dec.share
 
         def precondition(r: Array) -> Array:
             return self._solve(r, self.linear_solver, MANY_BODY_PRECONDITIONER_RTOL)
 
-        return flexible_cg(
-            self._product(),
-            precondition,
-            rhs,
-            share,
-            share.free_owned,
-            rtol,
-            self.linear_solver.stats,
-        )
+        return flexible_cg(self._whole_tangent(precondition), rhs, rtol, self.linear_solver.stats)
 
     def solve_direct(self, rhs: Array) -> Array:
         """MUMPS LU of the unshifted tangent (the counterpart of the serial SuperLU).
@@ -222,8 +217,7 @@ class DistributedSystem:
         def precondition(r: Array) -> Array:
             return self._solve(r, fallback, None)
 
-        share = self.dec.share
-        return flexible_gmres(self._product(), precondition, rhs, share, share.free_owned)
+        return flexible_gmres(self._whole_tangent(precondition), rhs)
 
     def negative_pivots(self) -> int:
         """Not counted in distributed runs (-1)."""
