@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -44,11 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib
-
+from ._toml import tomllib
 from .bonds import CutCause, PairTable, find_pairs
 from .boundary import ON_BOUNDARY, bonds_leaving, in_body, ring_region
 from .calibration import (

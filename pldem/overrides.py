@@ -27,15 +27,10 @@ import copy
 import json
 import math
 import re
-import sys
 from collections.abc import Iterable, Mapping, Sequence
 from typing import Any
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib
-
+from ._toml import tomllib
 from .specs import CaseError, printable
 
 __all__ = [

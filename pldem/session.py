@@ -35,12 +35,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib
-
 from . import __version__
+from ._toml import tomllib
 from .case_schema import printable
 from .checkpoint import (
     Checkpoint,

@@ -41,8 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _title(directory: Path) -> str:
     """The case title from ``DIR/case.toml`` when it parses, else the directory name."""
-    import tomllib
-
+    from .._toml import tomllib
     from ..case_schema import printable
     from ..files import read_text
 
