@@ -39,15 +39,10 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .assembly import PairResponse, TangentPattern, bond_law, pair_blocks, pair_geometry
-from .linear_solvers import (
-    LinearSolver,
-    SuperLUSolver,
-    make_linear_solver,
-    negative_pivots,
-    rigid_body_modes,
-)
+from .linear_solvers import SuperLUSolver, make_linear_solver, negative_pivots, rigid_body_modes
 from .model import Model
 from .share import Share, serial_share
+from .solver_interface import LinearSolveError, LinearSolver, NotPositiveDefiniteError
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -199,8 +194,6 @@ def flexible_cg(
     LinearSolveError
         No convergence in :data:`MANY_BODY_MAX_ITERATIONS`.
     """
-    from .linear_solvers import LinearSolveError, NotPositiveDefiniteError
-
     product, precondition = tangent.product, tangent.precondition
     share, owned = tangent.share, tangent.owned
     tol = (1e-11 if rtol is None else max(rtol, 1e-14)) * share.norm(rhs, owned)
