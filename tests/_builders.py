@@ -82,6 +82,38 @@ def supports_3d(uy: object) -> str:
     return "\n" + "\n".join(tables)
 
 
+def plate(spacing: float, width: float, height: float, cracks: tuple = ()) -> str:
+    """TOML of a square-lattice plate of the paper's material (E = 2e4 MPa, f_t = 5 MPa).
+
+    Parameters
+    ----------
+    spacing, width, height : float
+        The lattice spacing and the plate's size (mm); its lower corner is the origin.
+    cracks : tuple of ((x, y), (x, y))
+        The start and end points (mm) of each ``[[geometry.cracks]]`` table.
+
+    Returns
+    -------
+    str
+        The ``[material]``, ``[particles]`` and ``[geometry]`` tables, each line
+        ending with a newline.
+    """
+    lines = [
+        "[material]",
+        f"E = {E}",
+        f"tensile_strength = {FT}",
+        "[particles]",
+        'arrangement = "square"',
+        f"spacing = {spacing}",
+        "[geometry]",
+        f"width = {width}",
+        f"height = {height}",
+    ]
+    for (x0, y0), (x1, y1) in cracks:
+        lines += ["[[geometry.cracks]]", f"start = [{x0}, {y0}]", f"end = [{x1}, {y1}]"]
+    return "".join(line + "\n" for line in lines)
+
+
 SMALL_CASE = """
 [material]
 E = 2.0e4

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _builders import tension_plate, tension_supports
+from _builders import plate, tension_plate, tension_supports
 from _petsc import require_petsc
 from _runs import write_case
 
@@ -50,19 +50,9 @@ CASE = (
     """
 [case]
 title = "small cracked plate"
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-arrangement = "square"
-spacing = 1.0
-[geometry]
-width = 14.0
-height = 20.0
-[[geometry.cracks]]
-start = [-1.0, 9.0]
-end = [5.0, 11.0]
-[potential]
+"""
+    + plate(1.0, 14.0, 20.0, cracks=(((-1.0, 9.0), (5.0, 11.0)),))
+    + """[potential]
 n = 2
 horizon = 5.0
 """
@@ -186,20 +176,9 @@ def test_cut_predictor_gives_the_serial_answer(tmp_path):
     next predictor, which sees the contact, finishes the step.  The old distributed Newton
     moved A by the whole increment whatever the step length, found no admissible step (A-B
     past its own hard core at a quarter) and needed a cutback: two records, not one."""
-    text = """
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-arrangement = "square"
-spacing = 1.0
-[geometry]
-lower = [0.0, 0.0]
-upper = [4.0, 0.5]
-[[geometry.cracks]]
-start = [1.5, -1.0]
-end = [1.5, 1.0]
-[potential]
+    text = (
+        plate(1.0, 4.0, 0.5, cracks=(((1.5, -1.0), (1.5, 1.0)),))
+        + """[potential]
 horizon = 3.0
 [[supports]]
 name = "A"
@@ -220,6 +199,7 @@ loaded_set = "A"
 [solver]
 linear = "splu"
 """
+    )
     model = build_setup(parse_case(text.replace("PUSH", "1e-9"))).model
     assert model.particles.count == 5 and model.pairs.bonded.tolist() == [True, False, True, True]
     push = 2.5 * float(model.constants.contact_s[1])  # the contact's range to s = 0 is s_c
