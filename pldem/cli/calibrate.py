@@ -187,9 +187,7 @@ def compute(args: argparse.Namespace) -> tuple[list[tuple[str, str, str]], list[
         *_pair_rows(cal, ""),
         ("R (nearest bond)", f"{R_nn:.6g}", "mm"),
         ("peak force (nearest bond)", f"{cal.peak_force_nearest:.6g}", "N"),
-        ("E (uniaxial stress)", f"{cal.youngs_modulus:.6g}", "MPa"),
-        _poisson_row(cal, args, "nu (lattice)", ""),
-        ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
+        *_elastic_rows(cal, args, "nu (lattice)", ""),
         ("shear modulus C_xyxy", f"{el.shear_modulus:.6g}", "MPa"),
         ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
         ("f_t" + implied_ft, f"{fp.tensile_strength:.6g}", "MPa"),
@@ -240,14 +238,26 @@ def _pair_rows(cal: Calibration, neighbours: str) -> list[tuple[str, str, str]]:
     ]
 
 
-def _poisson_row(
+def _elastic_rows(
     cal: Calibration, args: argparse.Namespace, own: str, note: str
-) -> tuple[str, str, str]:
-    """The Poisson-ratio row: the arrangement's ``own`` ratio, or the fitted one."""
+) -> list[tuple[str, str, str]]:
+    """The rows of E, nu (the arrangement's ``own`` ratio, or the fitted one) and C_aaaa.
+
+    ``note`` qualifies E and nu (``"samples' mean"``; empty for none).
+    """
     name = own if args.poisson is None else "nu (pairs + many-body term)"
+    nu_note = note
     if args.plane != "stress":
-        note = ", ".join(filter(None, (note, "in-plane (plane strain)")))
-    return (name, f"{cal.poisson_ratio:.6g}", note)
+        nu_note = ", ".join(filter(None, (note, "in-plane (plane strain)")))
+    return [
+        (
+            "E (uniaxial stress)",
+            f"{cal.youngs_modulus:.6g}",
+            ", ".join(filter(None, ("MPa", note))),
+        ),
+        (name, f"{cal.poisson_ratio:.6g}", nu_note),
+        ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
+    ]
 
 
 def _compute_irregular(
@@ -268,9 +278,7 @@ def _compute_irregular(
         ("sample size", f"{default_cells(cal.dim)}", "spacings a side"),
         ("disorder", f"{cal.disorder:g}", "spacings"),
         *_pair_rows(cal, "mean"),
-        ("E (uniaxial stress)", f"{cal.youngs_modulus:.6g}", "MPa, samples' mean"),
-        _poisson_row(cal, args, "nu (measured)", "samples' mean"),
-        ("C_aaaa (uniaxial strain)", f"{cal.constrained_modulus:.6g}", "MPa"),
+        *_elastic_rows(cal, args, "nu (measured)", "samples' mean"),
         ("anisotropy (Zener)", f"{cal.anisotropy:.6g}", "1 = isotropic"),
         ("f_t", f"{cal.tensile_strength:.6g}", "MPa, 1 % of the bonds at s_d"),
         ("G_c (implied)", f"{fp.fracture_energy:.6g}", "N/mm"),
