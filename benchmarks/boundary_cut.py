@@ -25,7 +25,7 @@ import numpy as np
 from pldem.bonds import find_pairs
 from pldem.boundary import bonds_leaving, in_body, ring_region
 from pldem.mesh_particles import MeshBody, fill_mesh, mesh_region
-from pldem.particles import lattice_box
+from pldem.particles import SiteLayout, lattice_box
 
 L_RING = [[0.0, 0.0], [250.0, 0.0], [250.0, 250.0], [500.0, 250.0], [500.0, 500.0], [0.0, 500.0]]
 
@@ -74,7 +74,7 @@ def measure(kind: str, size: float) -> dict:
         mesh = l_block(30)
         spacing = 1.0 / round((size / (0.75 * 30 * 30 * 20)) ** (1.0 / 3.0))
         region = mesh_region(mesh)
-        particles = fill_mesh(mesh, "simple_cubic", spacing)
+        particles = fill_mesh(mesh, SiteLayout("simple_cubic", spacing))
     t1 = time.perf_counter()
     pairs = find_pairs(particles, 5.0)
     t2 = time.perf_counter()

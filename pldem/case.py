@@ -102,11 +102,11 @@ from .overrides import (
 from .pair_laws import LennardJonesLaw
 from .particles import (
     Particles,
+    SiteLayout,
     base_lattice,
     is_irregular,
     lattice_box,
     lattice_offsets,
-    particle_box,
     refit_radii,
 )
 
@@ -868,12 +868,12 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
     g, ps, t = case.geometry, case.particles, case.material.thickness
     if mesh is None:
         assert ps.spacing is not None  # resolved when the case was parsed
-        seed, disorder = ps.seed or 0, ps.disorder
+        sites = SiteLayout(ps.arrangement, ps.spacing, t, ps.seed or 0, ps.disorder)
         try:
             if g.outline:
-                return fill_polygon(list(g.outline), ps.arrangement, ps.spacing, t, seed, disorder)
+                return fill_polygon(list(g.outline), sites)
             if ps.irregular:
-                return particle_box(ps.arrangement, g.lower, g.upper, ps.spacing, t, seed, disorder)
+                return sites.box(g.lower, g.upper)
             return lattice_box(ps.arrangement, g.lower, g.upper, ps.spacing, t)
         except (ValueError, ArithmeticError) as exc:
             raise CaseError(str(exc), "particles") from None
@@ -903,7 +903,8 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
     estimate = _estimate_count(ps.arrangement, size, spacing)
     _check_spacing(ps, lower, upper, spacing, estimate, key, key_value)
     try:
-        return fill_mesh(mesh, ps.arrangement, float(spacing), t, ps.seed or 0, ps.disorder)
+        sites = SiteLayout(ps.arrangement, float(spacing), t, ps.seed or 0, ps.disorder)
+        return fill_mesh(mesh, sites)
     except ValueError as exc:
         raise CaseError(str(exc), "geometry.mesh", g.mesh_path) from None
 

@@ -43,7 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
 from .boundary import Region, in_body, ring_region, segments_region, surface_region
-from .particles import Particles, lattice_offsets, particle_box, refit_radii
+from .particles import Particles, SiteLayout, lattice_offsets, refit_radii
 
 Array = NDArray[np.float64]
 IndexArray = NDArray[np.int64]
@@ -478,58 +478,35 @@ def inside_mesh(points: Array, mesh: MeshBody, spacing: float | None = None) -> 
     return in_body(mesh_region(mesh), points, spacing)
 
 
-def fill_mesh(
-    mesh: MeshBody,
-    arrangement: str,
-    spacing: float,
-    thickness: float = 1.0,
-    seed: int = 0,
-    disorder: float = 0.0,
-) -> Particles:
+def fill_mesh(mesh: MeshBody, sites: SiteLayout) -> Particles:
     """Lattice sites (``lattice_box`` over the mesh's bounding box) inside the mesh or on it.
 
-    An irregular ``arrangement`` (:data:`pldem.particles.IRREGULAR`, with ``seed`` and
-    ``disorder``) is generated over the bounding box the same way; its radii are then
-    refitted to the kept particles (:func:`pldem.particles.refit_radii`).
+    An irregular arrangement of ``sites`` (:data:`pldem.particles.IRREGULAR`) is
+    generated over the bounding box the same way; its radii are then refitted to
+    the kept particles (:func:`pldem.particles.refit_radii`).
     """
     lower, upper = mesh.bounds
-    return _fill(mesh_region(mesh), lower, upper, arrangement, spacing, thickness, seed, disorder)
+    return _fill(mesh_region(mesh), lower, upper, sites)
 
 
-def fill_polygon(
-    rings: list[ArrayLike],
-    arrangement: str,
-    spacing: float,
-    thickness: float = 1.0,
-    seed: int = 0,
-    disorder: float = 0.0,
-) -> Particles:
+def fill_polygon(rings: list[ArrayLike], sites: SiteLayout) -> Particles:
     """Lattice sites inside a 2D polygon with holes (even-odd rule over ``rings``, mm).
 
     Sites on the outline belong to the body (as on a rectangle's edges), and so
     do sites on a hole's boundary (as a notch removes only what is strictly
     inside): "on" is within :data:`pldem.boundary.ON_BOUNDARY` spacings.  An
-    irregular ``arrangement`` is generated over the bounding box with ``seed``
-    and ``disorder`` and filtered the same way (radii refitted).
+    irregular arrangement is generated over the bounding box and filtered the
+    same way (radii refitted).
     """
     pts = np.concatenate([np.asarray(r, dtype=float) for r in rings])
     lower, upper = pts.min(axis=0), pts.max(axis=0)
-    return _fill(ring_region(rings), lower, upper, arrangement, spacing, thickness, seed, disorder)
+    return _fill(ring_region(rings), lower, upper, sites)
 
 
-def _fill(
-    region: Region,
-    lower: Array,
-    upper: Array,
-    arrangement: str,
-    spacing: float,
-    thickness: float,
-    seed: int,
-    disorder: float,
-) -> Particles:
-    """Sites of ``particle_box`` over ``[lower, upper]`` in ``region`` or on it, radii refitted."""
-    box = particle_box(arrangement, tuple(lower), tuple(upper), spacing, thickness, seed, disorder)
-    return refit_radii(box.subset(in_body(region, box.positions, spacing)))
+def _fill(region: Region, lower: Array, upper: Array, sites: SiteLayout) -> Particles:
+    """The ``sites`` over ``[lower, upper]`` in ``region`` or on it, radii refitted."""
+    box = sites.box(tuple(lower), tuple(upper))
+    return refit_radii(box.subset(in_body(region, box.positions, sites.spacing)))
 
 
 def mean_nearest_distance(positions: Array) -> float:

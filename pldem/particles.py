@@ -438,19 +438,34 @@ def irregular_box(
     raise ValueError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(names)}")
 
 
-def particle_box(
-    arrangement: str,
-    lower: tuple[float, ...],
-    upper: tuple[float, ...],
-    spacing: float,
-    thickness: float = 1.0,
-    seed: int = 0,
-    disorder: float = 0.0,
-) -> Particles:
-    """A lattice (:func:`lattice_box`) or an irregular set (:func:`irregular_box`) over a box."""
-    if is_irregular(arrangement):
-        return irregular_box(arrangement, lower, upper, spacing, seed, disorder, thickness)
-    return lattice_box(arrangement, lower, upper, spacing, thickness)
+@dataclass(frozen=True)
+class SiteLayout:
+    """How the particle sites of a body are laid out, whatever its shape.
+
+    Attributes
+    ----------
+    arrangement : str
+        A lattice (:data:`ARRANGEMENTS`) or an irregular set (:data:`IRREGULAR`).
+    spacing : float
+        Nearest spacing (mm).
+    thickness : float
+        Out-of-plane thickness of 2D sets (mm).
+    seed, disorder : int, float
+        Of an irregular set, as in :func:`irregular_box` (unused for a lattice).
+    """
+
+    arrangement: str
+    spacing: float
+    thickness: float = 1.0
+    seed: int = 0
+    disorder: float = 0.0
+
+    def box(self, lower: tuple[float, ...], upper: tuple[float, ...]) -> Particles:
+        """The sites over the box ``[lower, upper]`` (mm): a lattice or an irregular set."""
+        a, t = self.arrangement, self.thickness
+        if is_irregular(a):
+            return irregular_box(a, lower, upper, self.spacing, self.seed, self.disorder, t)
+        return lattice_box(a, lower, upper, self.spacing, t)
 
 
 def refit_radii(particles: Particles) -> Particles:

@@ -29,7 +29,7 @@ from pldem.calibration import calibrate
 from pldem.case import build_body, build_setup, parse_case
 from pldem.model import build_model
 from pldem.pair_laws import LennardJonesLaw
-from pldem.particles import Particles, lattice_box
+from pldem.particles import Particles, SiteLayout, lattice_box
 
 KUHN = np.array(
     [[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6], [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]]
@@ -539,7 +539,7 @@ def test_the_cut_rule_matches_brute_force_sampling(seed):
     pts, hexes = grid3(np.arange(n), np.arange(n), np.arange(n - 1))
     mesh = MeshBody(pts, (("hexahedron", hexes[rng.random(hexes.shape[0]) < 0.7]),), ())
     region = mesh_region(mesh)
-    particles = fill_mesh(mesh, "simple_cubic", spacing)
+    particles = fill_mesh(mesh, SiteLayout("simple_cubic", spacing))
     pairs = find_pairs(particles, 5.0)
     x = particles.positions
     cut = bonds_leaving(region, x, pairs.i, pairs.j, spacing)

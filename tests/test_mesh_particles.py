@@ -21,7 +21,7 @@ from pldem.mesh_particles import (
     mean_nearest_distance,
     read_mesh,
 )
-from pldem.particles import lattice_box
+from pldem.particles import SiteLayout, lattice_box
 
 KUHN = np.array(
     [[0, 1, 2, 6], [0, 2, 3, 6], [0, 3, 7, 6], [0, 7, 4, 6], [0, 4, 5, 6], [0, 5, 1, 6]]
@@ -119,14 +119,14 @@ def test_fill_mesh_by_cells_and_by_boundary_agree_with_the_box(tmp_path):
     box = np.all((probe > 0) & (probe < 4), axis=1)
     np.testing.assert_array_equal(inside_mesh(probe, surface), box)
     np.testing.assert_array_equal(inside_mesh(probe, volume)[box], True)
-    filled = fill_mesh(volume, "simple_cubic", 0.5)
+    filled = fill_mesh(volume, SiteLayout("simple_cubic", 0.5))
     assert filled.count == 9**3 and filled.arrangement == "simple_cubic"
 
 
 def test_fill_2d_polygon_with_hole_and_line_mesh():
     outer = [[0, 0], [10, 0], [10, 6], [0, 6]]
     hole = [[3, 2], [7, 2], [7, 4], [3, 4]]
-    p = fill_polygon([outer, hole], "triangular", 0.5, thickness=2.0)
+    p = fill_polygon([outer, hole], SiteLayout("triangular", 0.5, thickness=2.0))
     assert p.count > 0 and p.thickness == 2.0
     x = p.positions
     assert np.all((x >= 0) & (x <= [10, 6]))
@@ -140,7 +140,7 @@ def test_fill_2d_polygon_with_hole_and_line_mesh():
     v = np.array(outer + hole, dtype=float)
     lines = np.array([[0, 1], [1, 2], [2, 3], [3, 0], [4, 5], [5, 6], [6, 7], [7, 4]])
     mesh = MeshBody(v, (), (("line", lines),))
-    q = fill_mesh(mesh, "triangular", 0.5, thickness=2.0)
+    q = fill_mesh(mesh, SiteLayout("triangular", 0.5, thickness=2.0))
     np.testing.assert_array_equal(q.positions, p.positions)
 
 
