@@ -166,12 +166,7 @@ def lattice_box(
     upper_a = np.asarray(upper, dtype=float)
     basis, cell = lattice_offsets(arrangement)
     dim = basis.shape[1]
-    if lower_a.shape != (dim,) or upper_a.shape != (dim,):
-        raise ValueError(f"{arrangement} lattice needs {dim}D box bounds")
-    if not spacing > 0:
-        raise ValueError(f"spacing must be > 0, got {spacing!r}")
-    if np.any(upper_a <= lower_a):
-        raise ValueError("box upper corner must exceed lower corner in every direction")
+    _check_box(lower_a, upper_a, dim, spacing, f"{arrangement} lattice")
     if arrangement in ("square", "simple_cubic"):
         pos = _grid(lower_a, upper_a, np.full(dim, spacing))
     elif arrangement == "triangular":
@@ -234,9 +229,10 @@ def nearest_distances(positions: Array, box: Array | None = None) -> Array:
     return dist[:, 1:].mean(axis=1)
 
 
-def _check_box(lower: Array, upper: Array, dim: int, spacing: float) -> None:
+def _check_box(lower: Array, upper: Array, dim: int, spacing: float, what: str) -> None:
+    """Refuse box corners that are not ``dim``-D (``what`` names the arrangement) or inverted."""
     if lower.shape != (dim,) or upper.shape != (dim,):
-        raise ValueError(f"a {dim}D arrangement needs {dim}D box bounds")
+        raise ValueError(f"{what} needs {dim}D box bounds")
     if not spacing > 0:
         raise ValueError(f"spacing must be > 0, got {spacing!r}")
     if np.any(upper <= lower):
@@ -406,7 +402,7 @@ def poisson_disc(
     dim = lo.shape[0]
     if dim not in (2, 3):
         raise ValueError(f"a poisson_disc set needs 2D or 3D box bounds, got {dim}D")
-    _check_box(lo, hi, dim, spacing)
+    _check_box(lo, hi, dim, spacing, f"a {dim}D arrangement")
     pts = lo + dart_throwing(hi - lo, POISSON_MIN_DISTANCE[dim] * spacing, seed)
     t = float(thickness) if dim == 2 else 1.0
     n = pts.shape[0]
