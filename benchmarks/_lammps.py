@@ -172,19 +172,24 @@ def write_problem(
     }
 
 
+@dataclass(frozen=True)
+class Minimizer:
+    """LAMMPS's ``min_style`` and the settings of its ``minimize`` command."""
+
+    style: str  # "cg" or "fire"
+    ftol: float  # 2-norm of the (free) force vector to reach
+    dmax: float  # largest move of a line-search step (mm)
+    timestep: float  # FIRE's time step (unit masses)
+    line: str = "quadratic"  # CG's line search
+    max_iter: int = 10_000_000
+
+
 def run_minimize(
-    workdir: str,
-    info: dict,
-    style: str,
-    ftol: float,
-    dmax: float,
-    timestep: float,
-    nprocs: int = 1,
-    max_iter: int = 10_000_000,
-    timeout: float = 900.0,
-    line: str = "quadratic",
+    workdir: str, info: dict, minimizer: Minimizer, nprocs: int = 1, timeout: float = 900.0
 ) -> LammpsResult:
     """Run ``minimize 0 ftol max max`` with ``min_style style``; return timings and positions."""
+    style, ftol, dmax, line = minimizer.style, minimizer.ftol, minimizer.dmax, minimizer.line
+    timestep, max_iter = minimizer.timestep, minimizer.max_iter
     dim = info["dim"]
     lines = [
         "units lj",

@@ -366,16 +366,9 @@ def lammps_case(model, start, lam, ref, ftol, style, args) -> dict:
         attempts = []
         for line in ("quadratic", "backtrack", "forcezero") if style == "cg" else ("-",):
             try:
+                minimizer = _lammps.Minimizer(style, ftol, 0.2 * R, 0.25 * dt_crit, line)
                 res = _lammps.run_minimize(
-                    wd,
-                    info,
-                    style,
-                    ftol=ftol,
-                    dmax=0.2 * R,
-                    timestep=0.25 * dt_crit,
-                    nprocs=args.lammps_np,
-                    timeout=args.peer_timeout,
-                    line=line,
+                    wd, info, minimizer, nprocs=args.lammps_np, timeout=args.peer_timeout
                 )
             except subprocess.TimeoutExpired:
                 return {"skipped": f"> {args.peer_timeout:.0f} s (stopped at the time limit)"}
