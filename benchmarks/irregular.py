@@ -7,7 +7,7 @@ Usage::
 For each 2D irregular set (``perturbed_square`` with disorder 0.3, ``poisson_disc``)
 over a square box holding about ``--count`` particles (spacing 1 mm):
 
-* generating the particles (:func:`pldem.particles.irregular_box`: the seeded
+* generating the particles (:meth:`pldem.particles.SiteLayout.box`: the seeded
   positions and the polydisperse radii) and finding their pairs within the
   horizon (:func:`pldem.bonds.find_pairs`), each set in a fresh process, with
   the growth of its peak resident memory;
@@ -33,7 +33,7 @@ import numpy as np
 
 from pldem.bonds import find_pairs
 from pldem.homogenisation import _mean_constants, _unit_sample, calibrate_irregular
-from pldem.particles import irregular_box
+from pldem.particles import SiteLayout
 
 DENSITY = {"perturbed_square": 1.0, "poisson_disc": 0.74}  # particles per square spacing
 
@@ -52,7 +52,7 @@ def body(arrangement: str, count: float) -> dict:
     side = float(np.sqrt(count / DENSITY[arrangement]))
     before = rss_mb()
     t0 = time.perf_counter()
-    particles = irregular_box(arrangement, (0.0, 0.0), (side, side), 1.0, seed=1, disorder=0.3)
+    particles = SiteLayout(arrangement, 1.0, seed=1, disorder=0.3).box((0.0, 0.0), (side, side))
     t1 = time.perf_counter()
     pairs = find_pairs(particles, 5.0)
     t2 = time.perf_counter()

@@ -412,28 +412,6 @@ def poisson_disc(
     )
 
 
-def irregular_box(
-    arrangement: str,
-    lower: tuple[float, ...],
-    upper: tuple[float, ...],
-    spacing: float,
-    seed: int,
-    disorder: float = 0.0,
-    thickness: float = 1.0,
-) -> Particles:
-    """The irregular set ``arrangement`` (:data:`IRREGULAR`) over the box ``[lower, upper]`` (mm).
-
-    ``perturbed_<lattice>`` is :func:`perturbed_lattice` with ``disorder``;
-    ``poisson_disc`` is :func:`poisson_disc` (``disorder`` unused).
-    """
-    if arrangement == "poisson_disc":
-        return poisson_disc(lower, upper, spacing, seed, thickness)
-    if arrangement.startswith("perturbed_") and arrangement[10:] in ARRANGEMENTS:
-        return perturbed_lattice(arrangement[10:], lower, upper, spacing, disorder, seed, thickness)
-    names = IRREGULAR[2] + IRREGULAR[3][:2]
-    raise ValueError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(names)}")
-
-
 @dataclass(frozen=True)
 class SiteLayout:
     """How the particle sites of a body are laid out, whatever its shape.
@@ -446,8 +424,10 @@ class SiteLayout:
         Nearest spacing (mm).
     thickness : float
         Out-of-plane thickness of 2D sets (mm).
-    seed, disorder : int, float
-        Of an irregular set, as in :func:`irregular_box` (unused for a lattice).
+    seed : int
+        Seed of an irregular set (unused for a lattice).
+    disorder : float
+        Largest offset of a perturbed lattice's sites, in spacings (:func:`perturbed_lattice`).
     """
 
     arrangement: str
@@ -457,11 +437,17 @@ class SiteLayout:
     disorder: float = 0.0
 
     def box(self, lower: tuple[float, ...], upper: tuple[float, ...]) -> Particles:
-        """The sites over the box ``[lower, upper]`` (mm): a lattice or an irregular set."""
-        a, t = self.arrangement, self.thickness
-        if is_irregular(a):
-            return irregular_box(a, lower, upper, self.spacing, self.seed, self.disorder, t)
-        return lattice_box(a, lower, upper, self.spacing, t)
+        """The sites over the box ``[lower, upper]`` (mm).
+
+        A lattice (:func:`lattice_box`), ``perturbed_<lattice>``
+        (:func:`perturbed_lattice`) or ``poisson_disc`` (:func:`poisson_disc`).
+        """
+        a, step, t = self.arrangement, self.spacing, self.thickness
+        if a == "poisson_disc":
+            return poisson_disc(lower, upper, step, self.seed, t)
+        if a.startswith("perturbed_") and a[10:] in ARRANGEMENTS:
+            return perturbed_lattice(a[10:], lower, upper, step, self.disorder, self.seed, t)
+        return lattice_box(a, lower, upper, step, t)
 
 
 def refit_radii(particles: Particles) -> Particles:
