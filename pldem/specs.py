@@ -119,20 +119,21 @@ def show(value: Any, limit: int = 60) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
+_TOML_TYPES = (
+    (bool, "a boolean"),  # before int: a bool is an int to isinstance
+    (int, "an integer"),
+    (float, "a float"),
+    (str, "a string"),
+    (dict, "a table"),
+    (list, "an array"),
+)
+
+
 def type_name(value: Any) -> str:
     """TOML name of the type of a parsed value, with its article ("an integer")."""
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, int):
-        return "an integer"
-    if isinstance(value, float):
-        return "a float"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, dict):
-        return "a table"
-    if isinstance(value, list):
-        return "an array"
+    for python_type, name in _TOML_TYPES:
+        if isinstance(value, python_type):
+            return name
     return "a " + type(value).__name__  # dates and times
 
 
@@ -185,6 +186,13 @@ def _range(kind: str, low: Any, high: Any, open_low: bool, open_high: bool) -> s
     if high is not None:
         return f"{kind} {'<' if open_high else '<='} {_bound(high)}"
     return kind
+
+
+def _of_type(value: Any, types: type | tuple[type, ...], what: str, key: str) -> Any:
+    """``value`` when it is a ``types``; else raise "expected ``what``, got <its TOML type>"."""
+    if not isinstance(value, types):
+        raise CaseError(f"expected {what}, got {type_name(value)}", key, value)
+    return value
 
 
 def _choices(choices: tuple[str, ...]) -> str:
@@ -277,9 +285,7 @@ class Boolean(Spec):
 
     def check(self, value: Any, key: str) -> bool:
         """Return the value normalised, or raise :class:`CaseError` naming ``key``."""
-        if not isinstance(value, bool):
-            raise CaseError(f"expected true or false, got {type_name(value)}", key, value)
-        return value
+        return _of_type(value, bool, "true or false", key)
 
 
 @dataclass(frozen=True)
@@ -292,8 +298,7 @@ class String(Spec):
 
     def check(self, value: Any, key: str) -> str:
         """Return the value normalised, or raise :class:`CaseError` naming ``key``."""
-        if not isinstance(value, str):
-            raise CaseError(f"expected a string, got {type_name(value)}", key, value)
+        _of_type(value, str, "a string", key)
         if self.nonempty and not value.strip():
             raise CaseError("must not be empty", key, value)
         if self.choices is not None and value not in self.choices:
@@ -380,8 +385,7 @@ class StringList(Spec):
 
     def check(self, value: Any, key: str) -> list[str]:
         """Return the value normalised, or raise :class:`CaseError` naming ``key``."""
-        if not isinstance(value, list):
-            raise CaseError(f"expected an array of strings, got {type_name(value)}", key, value)
+        _of_type(value, list, "an array of strings", key)
         out = [String(self.choices).check(v, f"{key}[{k}]") for k, v in enumerate(value)]
         if len(set(out)) != len(out):
             raise CaseError("names a component twice", key, value)
@@ -394,15 +398,16 @@ class StringList(Spec):
 
 @dataclass(frozen=True)
 class AnyTable(Spec):
-    """A table with arbitrary keys (solver options: checked by the solver itself)."""
+    """A table with arbitrary keys, checked as a copy.
+
+    For the solver options: each solver checks its own.
+    """
 
     kind = "table"
 
     def check(self, value: Any, key: str) -> dict:
-        """Return the value normalised, or raise :class:`CaseError` naming ``key``."""
-        if not isinstance(value, dict):
-            raise CaseError(f"expected a table, got {type_name(value)}", key, value)
-        return dict(value)
+        """Return a copy of the table, or raise :class:`CaseError` naming ``key``."""
+        return dict(_of_type(value, dict, "a table", key))
 
 
 @dataclass(frozen=True)
@@ -433,10 +438,7 @@ class Table(Spec):
 
     def check(self, value: Any, key: str) -> dict:
         """Return the value normalised, or raise :class:`CaseError` naming ``key``."""
-        if not isinstance(value, dict):
-            raise CaseError(
-                f"expected a table, got {type_name(value)}", key or "(top level)", value
-            )
+        _of_type(value, dict, "a table", key or "(top level)")
         for name in value:
             if name not in self.keys:
                 raise unknown_key(name, key, list(self.keys))
