@@ -27,6 +27,7 @@ Cases
 from __future__ import annotations
 
 import argparse
+import string
 import sys
 import time
 from dataclasses import replace
@@ -515,6 +516,7 @@ def energy_case(spacing: float = 2.0, steps: int = 400, displacement: float = 0.
         "stored": float(last.energy),
         "dissipated": float(last.dissipated),
         "released": float(last.released),
+        "dissipated_over_work": float(last.dissipated) / float(W[-1]),
         "released_over_work": float(last.released / W[-1]),
         "released_over_dissipated": float(last.released / last.dissipated)
         if last.dissipated
@@ -790,9 +792,24 @@ def calibration_table() -> list[dict]:
     return rows
 
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    lines += ["| " + " | ".join(r) + " |" for r in rows]
+class _Cells(string.Formatter):
+    """``str.format`` with one more spec, ``pct``: a fraction as a signed percentage."""
+
+    def format_field(self, value, format_spec: str) -> str:
+        if format_spec == "pct":
+            return f"{100.0 * value:+.3f} %"
+        return super().format_field(value, format_spec)
+
+
+def _table(rows: list[dict], header: str, row: str) -> str:
+    """A Markdown table: ``header`` the column names and ``row`` a row's format, `` | `` apart.
+
+    ``row`` is a :meth:`str.format` string of the keys of each of ``rows`` (``{key:.4g}``;
+    ``{key:pct}``: the fraction in per cent).
+    """
+    names = header.split(" | ")
+    lines = ["| " + header + " |", "|" + "|".join("---" for _ in names) + "|"]
+    lines += ["| " + _Cells().vformat(row, (), r) + " |" for r in rows]
     return "\n".join(lines)
 
 
@@ -828,7 +845,6 @@ def plot_mesh(result: dict, path: Path) -> None:
 def render(results: dict, quick: bool, image: str | None) -> str:
     """The Markdown report of :func:`run_all` results."""
     g = f"{{:.{4}g}}".format
-    pct = lambda v: f"{100.0 * v:+.3f} %"  # noqa: E731
     mode = "quick (coarse)" if quick else "full"
     mesh_step = (QUICK if quick else FULL)["mesh"]["displacement_step"]
     out = [
@@ -855,29 +871,10 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "axis. `pldem calibrate --nu` warns when the requested value differs.",
         "",
         _table(
-            [
-                "lattice",
-                "neighbours",
-                "nu",
-                "Zener",
-                "K0 (N/mm)",
-                "bond strain",
-                "G_c (N/mm)",
-                "l_ch (mm)",
-            ],
-            [
-                [
-                    r["arrangement"],
-                    str(r["neighbours"]),
-                    g(r["nu"]),
-                    g(r["zener"]),
-                    g(r["K0"]),
-                    g(r["critical_strain"]),
-                    g(r["Gc"]),
-                    g(r["l_ch_over_spacing"]),
-                ]
-                for r in results["calibration"]
-            ],
+            results["calibration"],
+            "lattice | neighbours | nu | Zener | K0 (N/mm) | bond strain | G_c (N/mm) | l_ch (mm)",
+            "{arrangement} | {neighbours} | {nu:.4g} | {zener:.4g} | {K0:.4g} | "
+            "{critical_strain:.4g} | {Gc:.4g} | {l_ch_over_spacing:.4g}",
         ),
         "",
         "(spacing 1 mm; G_c and l_ch are proportional to the spacing at fixed f_t.)",
@@ -903,31 +900,11 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "stress there.",
         "",
         _table(
-            [
-                "lattice",
-                "spacing",
-                "particles",
-                "E measured",
-                "E error",
-                "nu lattice",
-                "nu measured",
-                "nu error",
-                "sxx/syy",
-            ],
-            [
-                [
-                    r["arrangement"],
-                    g(r["spacing"]),
-                    str(r["particles"]),
-                    f"{r['E_measured']:.6g}",
-                    pct(r["E_error"]),
-                    g(r["nu_lattice"]),
-                    f"{r['nu_measured']:.5f}",
-                    pct(r["nu_error"]),
-                    f"{r['sxx_over_syy']:.2e}",
-                ]
-                for r in results["uniaxial"]
-            ],
+            results["uniaxial"],
+            "lattice | spacing | particles | E measured | E error | nu lattice | nu measured | "
+            "nu error | sxx/syy",
+            "{arrangement} | {spacing:.4g} | {particles} | {E_measured:.6g} | {E_error:pct} | "
+            "{nu_lattice:.4g} | {nu_measured:.5f} | {nu_error:pct} | {sxx_over_syy:.2e}",
         ),
         "",
         "## Plate with a circular hole (Kirsch)",
@@ -942,29 +919,11 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "and to the part of it the hole adds.",
         "",
         _table(
-            [
-                "spacing",
-                "R/spacing",
-                "particles",
-                "SCF edge",
-                "SCF max",
-                "SCF fit",
-                "u error",
-                "u error (hole part)",
-            ],
-            [
-                [
-                    g(r["spacing"]),
-                    g(r["radius_over_spacing"]),
-                    str(r["particles"]),
-                    f"{r['scf_edge']:.3f}",
-                    f"{r['scf_max']:.3f}",
-                    f"{r['scf_fit']:.3f}",
-                    pct(r["u_error"]),
-                    pct(r["u_error_perturbation"]),
-                ]
-                for r in results["hole"]
-            ],
+            results["hole"],
+            "spacing | R/spacing | particles | SCF edge | SCF max | SCF fit | u error | "
+            "u error (hole part)",
+            "{spacing:.4g} | {radius_over_spacing:.4g} | {particles} | {scf_edge:.3f} | "
+            "{scf_max:.3f} | {scf_fit:.3f} | {u_error:pct} | {u_error_perturbation:pct}",
         ),
         "",
         "The virial stress of a surface particle divides the forces of a half-empty "
@@ -983,16 +942,9 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "displacement, C0 the lattice's own uncracked compliance.",
         "",
         _table(
-            ["a/W", "P/P0 lattice", "P/P0 LEFM", "error"],
-            [
-                [
-                    f"{r['a_over_W']:.3f}",
-                    f"{r['P_over_P0']:.4f}",
-                    f"{r['lefm']:.4f}",
-                    pct(r["error"]),
-                ]
-                for r in results["sent"]["rows"]
-            ],
+            results["sent"]["rows"],
+            "a/W | P/P0 lattice | P/P0 LEFM | error",
+            "{a_over_W:.3f} | {P_over_P0:.4f} | {lefm:.4f} | {error:pct}",
         ),
         "",
         "## Rigid-body invariance",
@@ -1012,31 +964,12 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "energy that damping would take).",
         "",
         _table(
-            [
-                "spacing",
-                "steps",
-                "W_ext (N mm)",
-                "max closure error",
-                "final closure error",
-                "dissipated/W",
-                "released/W",
-                "released/dissipated",
-                "broken bonds",
-            ],
-            [
-                [
-                    g(e["spacing"]),
-                    str(e["steps"]),
-                    g(e["external_work"]),
-                    f"{e['max_closure_error']:.2e}",
-                    f"{e['final_closure_error']:.2e}",
-                    g(e["dissipated"] / e["external_work"]),
-                    g(e["released_over_work"]),
-                    g(e["released_over_dissipated"]),
-                    str(e["broken_bonds"]),
-                ]
-                for e in [results["energy"]]
-            ],
+            [results["energy"]],
+            "spacing | steps | W_ext (N mm) | max closure error | final closure error | "
+            "dissipated/W | released/W | released/dissipated | broken bonds",
+            "{spacing:.4g} | {steps} | {external_work:.4g} | {max_closure_error:.2e} | "
+            "{final_closure_error:.2e} | {dissipated_over_work:.4g} | {released_over_work:.4g} | "
+            "{released_over_dissipated:.4g} | {broken_bonds}",
         ),
         "",
         "## Explicit dynamics",
@@ -1047,17 +980,9 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "sqrt(C11/rho); the thin-bar speed sqrt(E/rho) is shown for contrast.",
         "",
         _table(
-            ["lattice", "c measured (mm/s)", "sqrt(C11/rho)", "error", "sqrt(E/rho)"],
-            [
-                [
-                    r["arrangement"],
-                    f"{r['c_measured']:.6g}",
-                    f"{r['c_C11']:.6g}",
-                    pct(r["error"]),
-                    f"{r['c_E']:.6g}",
-                ]
-                for r in results["wave"]
-            ],
+            results["wave"],
+            "lattice | c measured (mm/s) | sqrt(C11/rho) | error | sqrt(E/rho)",
+            "{arrangement} | {c_measured:.6g} | {c_C11:.6g} | {error:pct} | {c_E:.6g}",
         ),
         "",
         "Dynamic relaxation (kinetic damping, fictitious Gershgorin masses) against Newton on "
@@ -1082,18 +1007,10 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "spacing 1).",
         "",
         _table(
-            ["spacing", "particles", "peak (f_t)", "G_c implied", "peak (G_c)", "f_t implied"],
-            [
-                [
-                    g(r["spacing"]),
-                    str(r["particles"]),
-                    g(r["peak_ft"]),
-                    g(r["Gc_of_ft"]),
-                    g(r["peak_Gc"]),
-                    g(r["ft_of_Gc"]),
-                ]
-                for r in results["mesh"]["rows"]
-            ],
+            results["mesh"]["rows"],
+            "spacing | particles | peak (f_t) | G_c implied | peak (G_c) | f_t implied",
+            "{spacing:.4g} | {particles} | {peak_ft:.4g} | {Gc_of_ft:.4g} | {peak_Gc:.4g} | "
+            "{ft_of_Gc:.4g}",
         ),
         "",
         "With f_t fixed the lattice's G_c, hence its toughness, falls with the spacing "
