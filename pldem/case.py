@@ -308,6 +308,8 @@ class Solver:
 class Case:
     """A validated case.
 
+    Made by :func:`load_case` (a file, TOML text or a dict) or :func:`parse_case` (text).
+
     Attributes
     ----------
     data : dict

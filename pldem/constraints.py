@@ -27,6 +27,9 @@ IndexArray = NDArray[np.int64]
 class DirichletSet:
     """Prescribed displacement components on a named set of particles.
 
+    Along axis ``components[c]`` every particle of the set moves by
+    ``load_factor * values[c]``.
+
     Parameters
     ----------
     name : str

@@ -104,6 +104,8 @@ _FACES: dict[str, IndexArray] = {
 class MeshBody:
     """A mesh reduced to what a particle body needs.
 
+    Made by :func:`read_mesh`; points and cells keep the file's node numbering.
+
     Attributes
     ----------
     points : ndarray, shape [p, dim]

@@ -50,6 +50,8 @@ IndexArray = NDArray[np.int64]
 class Decomposition:
     """One rank's share of the model and its PETSc numbering.
 
+    Made by :func:`decompose`; the module contract gives the local numbering.
+
     Attributes
     ----------
     share : Share
