@@ -59,6 +59,7 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 Array = NDArray[np.float64]
+IndexArray = NDArray[np.int64]
 
 
 @dataclass(frozen=True)
@@ -187,12 +188,7 @@ def volumetric_response(
 
 
 def volumetric_product(
-    term: VolumetricTerm,
-    i: NDArray[np.int64],
-    j: NDArray[np.int64],
-    weight: Array,
-    p: Array,
-    v: Array,
+    term: VolumetricTerm, i: IndexArray, j: IndexArray, weight: Array, p: Array, v: Array
 ) -> Array:
     """``G^T diag(stiffness) G v`` [n * dim]: the part of the tangent beyond the pair blocks.
 
