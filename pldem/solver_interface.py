@@ -6,6 +6,7 @@ A :class:`LinearSolver` is a callable ``solve(A, b, near_nullspace=None,
 rtol=None) -> x`` for a square sparse matrix ``A`` [f, f] and right-hand side
 ``b`` [f], with work counters in ``stats``; it may keep what it can reuse
 between calls (a factor, a hierarchy) and save it with :meth:`~LinearSolver.snapshot`.
+A solver implements ``_solve``; the call, with its defaults, is the base class's.
 A matrix that is not positive definite raises :class:`NotPositiveDefiniteError`,
 any other failure :class:`LinearSolveError`.
 
@@ -66,7 +67,7 @@ class LinearSolver:
         return self._solve(A, b, near_nullspace, rtol)
 
     def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
-        """What a solver does on a call (the signature is the base class's, once)."""
+        """The call's work, which each solver implements (``modes``: the ``near_nullspace``)."""
         raise NotImplementedError
 
     def describe(self) -> str:
