@@ -231,10 +231,9 @@ def flexible_gmres(
     For a tangent of any sign (the last resort of the Newton solver), its
     ``precondition`` an LU of the pair tangent; ``rhs`` as in :func:`flexible_cg`.
     The preconditioned directions ``z_k`` carry their ghost values, so the
-    solution does.  Stops when the
-    residual is ``rtol`` of ``|rhs|`` or after ``cycles`` restarts of
-    ``restart`` iterations, and returns the last iterate [f_local] either way
-    (the caller's line search judges it).  The pair part's LU leaves a
+    solution does.  Stops when the residual is ``rtol`` of ``|rhs|`` or after
+    ``cycles`` restarts of ``restart`` iterations, and returns the last iterate
+    [f_local] either way (the caller's line search judges it).  The pair part's LU leaves a
     perturbation of relative size ``|kappa| / (dim^2 C11)`` (section 10 of
     docs/model.md), so a solve that converges does so in tens of iterations;
     past 100 the pair tangent is near singular and more iterations (20 cycles
