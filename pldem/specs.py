@@ -398,9 +398,9 @@ class StringList(Spec):
 
 @dataclass(frozen=True)
 class AnyTable(Spec):
-    """A table with arbitrary keys, checked as a copy.
+    """A table with arbitrary keys, returned as a copy.
 
-    For the solver options: each solver checks its own.
+    For the solver options, which each solver checks itself.
     """
 
     kind = "table"
