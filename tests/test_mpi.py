@@ -161,7 +161,9 @@ def test_distributed_output_is_the_serial_contract(runs):
 
 def test_bad_case_fails_cleanly_on_every_rank(tmp_path):
     case = tmp_path / "bad.toml"
-    case.write_text(CASE.replace("E = 2.0e4", "E = -1.0"))
+    bad = CASE.replace("E = 20000.0\n", "E = -1.0\n")
+    assert bad != CASE  # the replacement must hit plate()'s text
+    case.write_text(bad)
     p = pldem_run(2, str(case), "-o", str(tmp_path / "out"))
     assert p.returncode == 2
     assert p.stderr.count("pldem: error:") == 1 and "material.E" in p.stderr
