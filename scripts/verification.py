@@ -516,7 +516,6 @@ def energy_case(spacing: float = 2.0, steps: int = 400, displacement: float = 0.
         "stored": float(last.energy),
         "dissipated": float(last.dissipated),
         "released": float(last.released),
-        "dissipated_over_work": float(last.dissipated) / float(W[-1]),
         "released_over_work": float(last.released / W[-1]),
         "released_over_dissipated": float(last.released / last.dissipated)
         if last.dissipated
@@ -847,6 +846,7 @@ def render(results: dict, quick: bool, image: str | None) -> str:
     g = f"{{:.{4}g}}".format
     mode = "quick (coarse)" if quick else "full"
     mesh_step = (QUICK if quick else FULL)["mesh"]["displacement_step"]
+    energy = results["energy"]
     out = [
         "# Verification",
         "",
@@ -964,7 +964,7 @@ def render(results: dict, quick: bool, image: str | None) -> str:
         "energy that damping would take).",
         "",
         _table(
-            [results["energy"]],
+            [{**energy, "dissipated_over_work": energy["dissipated"] / energy["external_work"]}],
             "spacing | steps | W_ext (N mm) | max closure error | final closure error | "
             "dissipated/W | released/W | released/dissipated | broken bonds",
             "{spacing:.4g} | {steps} | {external_work:.4g} | {max_closure_error:.2e} | "
