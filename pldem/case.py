@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import math
 import os
-import sys
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -44,11 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10 needs the tomli backport
-    import tomli as tomllib
-
+from ._toml import tomllib
 from .bonds import CutCause, PairTable, find_pairs
 from .boundary import ON_BOUNDARY, bonds_leaving, in_body, ring_region
 from .calibration import (
@@ -116,11 +111,11 @@ from .overrides import (
 from .pair_laws import LennardJonesLaw
 from .particles import (
     Particles,
+    SiteLayout,
     base_lattice,
     is_irregular,
     lattice_box,
     lattice_offsets,
-    particle_box,
     refit_radii,
 )
 
@@ -347,6 +342,8 @@ class Solver:
 @dataclass(frozen=True)
 class Case:
     """A validated case.
+
+    Made by :func:`load_case` (a file, TOML text or a dict) or :func:`parse_case` (text).
 
     Attributes
     ----------
@@ -951,12 +948,12 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
     g, ps, t = case.geometry, case.particles, case.material.thickness
     if mesh is None:
         assert ps.spacing is not None  # resolved when the case was parsed
-        seed, disorder = ps.seed or 0, ps.disorder
+        sites = SiteLayout(ps.arrangement, ps.spacing, t, ps.seed or 0, ps.disorder)
         try:
             if g.outline:
-                return fill_polygon(list(g.outline), ps.arrangement, ps.spacing, t, seed, disorder)
+                return fill_polygon(list(g.outline), sites)
             if ps.irregular:
-                return particle_box(ps.arrangement, g.lower, g.upper, ps.spacing, t, seed, disorder)
+                return sites.box(g.lower, g.upper)
             return lattice_box(ps.arrangement, g.lower, g.upper, ps.spacing, t)
         except (ValueError, ArithmeticError) as exc:
             raise CaseError(str(exc), "particles") from None
@@ -986,7 +983,8 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
     estimate = _estimate_count(ps.arrangement, size, spacing)
     _check_spacing(ps, lower, upper, spacing, estimate, key, key_value)
     try:
-        return fill_mesh(mesh, ps.arrangement, float(spacing), t, ps.seed or 0, ps.disorder)
+        sites = SiteLayout(ps.arrangement, float(spacing), t, ps.seed or 0, ps.disorder)
+        return fill_mesh(mesh, sites)
     except ValueError as exc:
         raise CaseError(str(exc), "geometry.mesh", g.mesh_path) from None
 

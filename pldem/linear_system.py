@@ -31,6 +31,7 @@ Errors: a tangent that is not positive definite raises
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -38,15 +39,10 @@ import scipy.sparse as sp
 from numpy.typing import NDArray
 
 from .assembly import PairResponse, TangentPattern, bond_law, pair_blocks, pair_geometry
-from .linear_solvers import (
-    LinearSolver,
-    SuperLUSolver,
-    make_linear_solver,
-    negative_pivots,
-    rigid_body_modes,
-)
+from .linear_solvers import SuperLUSolver, make_linear_solver, negative_pivots, rigid_body_modes
 from .model import Model
 from .share import Share, serial_share
+from .solver_interface import LinearSolveError, LinearSolver, NotPositiveDefiniteError
 
 Array = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -72,11 +68,7 @@ class TangentSystem(Protocol):
         ...
 
     def begin(
-        self,
-        u: Array,
-        intact: BoolArray,
-        active: BoolArray,
-        max_elongation: Array | None = None,
+        self, u: Array, intact: BoolArray, active: BoolArray, max_elongation: Array | None = None
     ) -> None:
         """A Newton solve starts at local ``u`` [n_local, dim].
 
@@ -142,24 +134,14 @@ def many_body_operator(
     return product
 
 
-def flexible_cg(
-    product: Callable[[Array], Array],
-    precondition: Callable[[Array], Array],
-    rhs: Array,
-    share: Share,
-    owned: BoolArray | None,
-    rtol: float | None,
-    stats: dict[str, Any],
-) -> Array:
-    """Flexible (Polak-Ribiere) preconditioned CG for the tangent with the many-body term.
+@dataclass(frozen=True)
+class WholeTangent:
+    """The tangent with the many-body term, as the flexible Krylov methods use it.
 
-    The pair tangent is the whole one minus ``G^T D G`` (:mod:`pldem.many_body`),
-    a perturbation of relative size ``|kappa| / (dim^2 K_pair)``, so a few
-    iterations suffice; the preconditioner is the pair tangent's own solver,
-    asked for a loose tolerance, hence the flexible form.  The serial and the
-    distributed systems both call it.
+    For :func:`flexible_cg` and :func:`flexible_gmres`, on vectors ``[f_local]``;
+    the serial and the distributed systems both build one.
 
-    Parameters
+    Attributes
     ----------
     product : callable
         ``v [f_local] -> A v`` with the whole tangent; read on the owned entries.
@@ -168,13 +150,34 @@ def flexible_cg(
         that reads ``r`` on the owned entries and returns ``z`` on every local
         entry (owned and ghost), so the search directions, and the solution,
         carry their ghost values and ``product`` needs no exchange of its own.
-    rhs : ndarray, shape [f_local]
-        Read on the owned entries.
     share : Share
         The reductions (:meth:`~pldem.share.Share.dot`,
         :meth:`~pldem.share.Share.norm`): a serial share's are the plain numpy ones.
     owned : ndarray of bool, shape [f_local], or None
         The entries this process counts (``Share.free_owned``; None: all).
+    """
+
+    product: Callable[[Array], Array]
+    precondition: Callable[[Array], Array]
+    share: Share
+    owned: BoolArray | None
+
+
+def flexible_cg(
+    tangent: WholeTangent, rhs: Array, rtol: float | None, stats: dict[str, Any]
+) -> Array:
+    """Flexible (Polak-Ribiere) preconditioned CG for the tangent with the many-body term.
+
+    The pair tangent is the whole one minus ``G^T D G`` (:mod:`pldem.many_body`),
+    a perturbation of relative size ``|kappa| / (dim^2 K_pair)``, so a few
+    iterations suffice; the preconditioner is the pair tangent's own solver,
+    asked for a loose tolerance, hence the flexible form.
+
+    Parameters
+    ----------
+    tangent : WholeTangent
+    rhs : ndarray, shape [f_local]
+        Read on the owned entries.
     rtol : float or None
         Relative residual asked (None: 1e-11), never below 1e-14.
     stats : dict
@@ -191,8 +194,8 @@ def flexible_cg(
     LinearSolveError
         No convergence in :data:`MANY_BODY_MAX_ITERATIONS`.
     """
-    from .linear_solvers import LinearSolveError, NotPositiveDefiniteError
-
+    product, precondition = tangent.product, tangent.precondition
+    share, owned = tangent.share, tangent.owned
     tol = (1e-11 if rtol is None else max(rtol, 1e-14)) * share.norm(rhs, owned)
     x = np.zeros_like(rhs)
     r = rhs.copy()
@@ -221,29 +224,23 @@ def flexible_cg(
 
 
 def flexible_gmres(
-    product: Callable[[Array], Array],
-    precondition: Callable[[Array], Array],
-    rhs: Array,
-    share: Share,
-    owned: BoolArray | None,
-    rtol: float = 1e-12,
-    restart: int = 50,
-    cycles: int = 2,
+    tangent: WholeTangent, rhs: Array, rtol: float = 1e-12, restart: int = 50, cycles: int = 2
 ) -> Array:
     """Right-preconditioned restarted GMRES (flexible): the direct fallback with the term.
 
-    For a tangent of any sign (the last resort of the Newton solver): ``product``,
-    ``precondition`` (an LU of the pair tangent), ``rhs``, ``share`` and
-    ``owned`` as in :func:`flexible_cg`; the preconditioned directions
-    ``z_k`` carry their ghost values, so the solution does.  Stops when the
-    residual is ``rtol`` of ``|rhs|`` or after ``cycles`` restarts of
-    ``restart`` iterations, and returns the last iterate [f_local] either way
-    (the caller's line search judges it).  The pair part's LU leaves a
+    For a tangent of any sign (the last resort of the Newton solver), its
+    ``precondition`` an LU of the pair tangent; ``rhs`` as in :func:`flexible_cg`.
+    The preconditioned directions ``z_k`` carry their ghost values, so the
+    solution does.  Stops when the residual is ``rtol`` of ``|rhs|`` or after
+    ``cycles`` restarts of ``restart`` iterations, and returns the last iterate
+    [f_local] either way (the caller's line search judges it).  The pair part's LU leaves a
     perturbation of relative size ``|kappa| / (dim^2 C11)`` (section 10 of
     docs/model.md), so a solve that converges does so in tens of iterations;
     past 100 the pair tangent is near singular and more iterations (20 cycles
     once) only made a failed Newton step cost minutes.
     """
+    product, precondition = tangent.product, tangent.precondition
+    share, owned = tangent.share, tangent.owned
     x = np.zeros_like(rhs)
     tol = rtol * share.norm(rhs, owned)
     for _ in range(cycles):
@@ -323,11 +320,7 @@ class SerialSystem:
 
     # -- the kept factor --------------------------------------------------------
     def begin(
-        self,
-        u: Array,
-        intact: BoolArray,
-        active: BoolArray,
-        max_elongation: Array | None = None,
+        self, u: Array, intact: BoolArray, active: BoolArray, max_elongation: Array | None = None
     ) -> None:
         """Take the bonds broken since the last factorisation out of the kept factor.
 
@@ -468,9 +461,8 @@ class SerialSystem:
 
         before = self.linear_solver.stats.get("factorizations", 0)
         try:
-            return flexible_cg(
-                product, precondition, rhs, self._share, None, rtol, self.linear_solver.stats
-            )
+            tangent = WholeTangent(product, precondition, self._share, None)
+            return flexible_cg(tangent, rhs, rtol, self.linear_solver.stats)
         finally:
             self._solved(before)
 
@@ -488,7 +480,7 @@ class SerialSystem:
 
         A, product = self._many_body_product(0.0)
         lu = spla.splu(A.tocsc())
-        return flexible_gmres(product, lu.solve, rhs, self._share, None)
+        return flexible_gmres(WholeTangent(product, lu.solve, self._share, None), rhs)
 
     def negative_pivots(self) -> int:
         """Negative eigenvalues of the last assembled tangent (LDL^T, Sylvester)."""

@@ -166,12 +166,7 @@ def lattice_box(
     upper_a = np.asarray(upper, dtype=float)
     basis, cell = lattice_offsets(arrangement)
     dim = basis.shape[1]
-    if lower_a.shape != (dim,) or upper_a.shape != (dim,):
-        raise ValueError(f"{arrangement} lattice needs {dim}D box bounds")
-    if not spacing > 0:
-        raise ValueError(f"spacing must be > 0, got {spacing!r}")
-    if np.any(upper_a <= lower_a):
-        raise ValueError("box upper corner must exceed lower corner in every direction")
+    _check_box(lower_a, upper_a, dim, spacing, f"{arrangement} lattice")
     if arrangement in ("square", "simple_cubic"):
         pos = _grid(lower_a, upper_a, np.full(dim, spacing))
     elif arrangement == "triangular":
@@ -234,9 +229,10 @@ def nearest_distances(positions: Array, box: Array | None = None) -> Array:
     return dist[:, 1:].mean(axis=1)
 
 
-def _check_box(lower: Array, upper: Array, dim: int, spacing: float) -> None:
+def _check_box(lower: Array, upper: Array, dim: int, spacing: float, what: str) -> None:
+    """Refuse box corners that are not ``dim``-D (``what`` names the arrangement) or inverted."""
     if lower.shape != (dim,) or upper.shape != (dim,):
-        raise ValueError(f"a {dim}D arrangement needs {dim}D box bounds")
+        raise ValueError(f"{what} needs {dim}D box bounds")
     if not spacing > 0:
         raise ValueError(f"spacing must be > 0, got {spacing!r}")
     if np.any(upper <= lower):
@@ -406,7 +402,7 @@ def poisson_disc(
     dim = lo.shape[0]
     if dim not in (2, 3):
         raise ValueError(f"a poisson_disc set needs 2D or 3D box bounds, got {dim}D")
-    _check_box(lo, hi, dim, spacing)
+    _check_box(lo, hi, dim, spacing, f"a {dim}D arrangement")
     pts = lo + dart_throwing(hi - lo, POISSON_MIN_DISTANCE[dim] * spacing, seed)
     t = float(thickness) if dim == 2 else 1.0
     n = pts.shape[0]
@@ -416,41 +412,42 @@ def poisson_disc(
     )
 
 
-def irregular_box(
-    arrangement: str,
-    lower: tuple[float, ...],
-    upper: tuple[float, ...],
-    spacing: float,
-    seed: int,
-    disorder: float = 0.0,
-    thickness: float = 1.0,
-) -> Particles:
-    """The irregular set ``arrangement`` (:data:`IRREGULAR`) over the box ``[lower, upper]`` (mm).
+@dataclass(frozen=True)
+class SiteLayout:
+    """How the particle sites of a body are laid out, whatever its shape.
 
-    ``perturbed_<lattice>`` is :func:`perturbed_lattice` with ``disorder``;
-    ``poisson_disc`` is :func:`poisson_disc` (``disorder`` unused).
+    Attributes
+    ----------
+    arrangement : str
+        A lattice (:data:`ARRANGEMENTS`) or an irregular set (:data:`IRREGULAR`).
+    spacing : float
+        Nearest spacing (mm).
+    thickness : float
+        Out-of-plane thickness of 2D sets (mm).
+    seed : int
+        Seed of an irregular set (unused for a lattice).
+    disorder : float
+        Largest offset of a perturbed lattice's sites, in spacings (:func:`perturbed_lattice`).
     """
-    if arrangement == "poisson_disc":
-        return poisson_disc(lower, upper, spacing, seed, thickness)
-    if arrangement.startswith("perturbed_") and arrangement[10:] in ARRANGEMENTS:
-        return perturbed_lattice(arrangement[10:], lower, upper, spacing, disorder, seed, thickness)
-    names = IRREGULAR[2] + IRREGULAR[3][:2]
-    raise ValueError(f"unknown arrangement {arrangement!r}; choose one of {', '.join(names)}")
 
+    arrangement: str
+    spacing: float
+    thickness: float = 1.0
+    seed: int = 0
+    disorder: float = 0.0
 
-def particle_box(
-    arrangement: str,
-    lower: tuple[float, ...],
-    upper: tuple[float, ...],
-    spacing: float,
-    thickness: float = 1.0,
-    seed: int = 0,
-    disorder: float = 0.0,
-) -> Particles:
-    """A lattice (:func:`lattice_box`) or an irregular set (:func:`irregular_box`) over a box."""
-    if is_irregular(arrangement):
-        return irregular_box(arrangement, lower, upper, spacing, seed, disorder, thickness)
-    return lattice_box(arrangement, lower, upper, spacing, thickness)
+    def box(self, lower: tuple[float, ...], upper: tuple[float, ...]) -> Particles:
+        """The sites over the box ``[lower, upper]`` (mm).
+
+        A lattice (:func:`lattice_box`), ``perturbed_<lattice>``
+        (:func:`perturbed_lattice`) or ``poisson_disc`` (:func:`poisson_disc`).
+        """
+        a, step, t = self.arrangement, self.spacing, self.thickness
+        if a == "poisson_disc":
+            return poisson_disc(lower, upper, step, self.seed, t)
+        if a.startswith("perturbed_") and a[10:] in ARRANGEMENTS:
+            return perturbed_lattice(a[10:], lower, upper, step, self.disorder, self.seed, t)
+        return lattice_box(a, lower, upper, step, t)
 
 
 def refit_radii(particles: Particles) -> Particles:

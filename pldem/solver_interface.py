@@ -6,6 +6,7 @@ A :class:`LinearSolver` is a callable ``solve(A, b, near_nullspace=None,
 rtol=None) -> x`` for a square sparse matrix ``A`` [f, f] and right-hand side
 ``b`` [f], with work counters in ``stats``; it may keep what it can reuse
 between calls (a factor, a hierarchy) and save it with :meth:`~LinearSolver.snapshot`.
+A solver implements ``_solve``; the call, with its defaults, is the base class's.
 A matrix that is not positive definite raises :class:`NotPositiveDefiniteError`,
 any other failure :class:`LinearSolveError`.
 
@@ -58,7 +59,15 @@ class LinearSolver:
         near_nullspace: Array | None = None,
         rtol: float | None = None,
     ) -> Array:
-        """Solve ``A x = b`` to the relative residual ``rtol`` (None: the solver's best)."""
+        """Solve ``A x = b`` to the relative residual ``rtol`` (None: the solver's best).
+
+        ``near_nullspace`` [f, k]: the rigid-body modes, for the solvers that
+        use them (AMG, PETSc's GAMG); the others ignore it.
+        """
+        return self._solve(A, b, near_nullspace, rtol)
+
+    def _solve(self, A: sp.spmatrix, b: Array, modes: Array | None, rtol: float | None) -> Array:
+        """The call's work, which each solver implements (``modes``: the ``near_nullspace``)."""
         raise NotImplementedError
 
     def describe(self) -> str:
