@@ -436,13 +436,20 @@ def _box_rule(raw: dict, out: dict, key: str) -> None:
             raise CaseError(f"{axis}max must be >= {axis}min ({lo:g})", join(key, f"{axis}max"), hi)
 
 
-def _support_rule(raw: dict, out: dict, key: str) -> None:
+def _check_set_name(out: dict, key: str) -> None:
+    """Check a support's or force's name.
+
+    Names become CSV columns and log text: "top" and "top " must not be two sets.
+    """
     name = out["name"]
-    # names become CSV columns and log text: "top" and "top " must not be two sets
     if name != name.strip():
         raise CaseError("must not begin or end with white space", join(key, "name"), name)
     if not name.isprintable():
         raise CaseError("must not hold control characters", join(key, "name"), name)
+
+
+def _support_rule(raw: dict, out: dict, key: str) -> None:
+    _check_set_name(out, key)
     fixed = set(out["fixed"])
     moved = set(out["displacement"])
     both = sorted(fixed & moved)
@@ -1006,11 +1013,7 @@ def force_kind(force: dict) -> str:
 
 
 def _force_rule(raw: dict, out: dict, key: str) -> None:
-    name = out["name"]
-    if name != name.strip():
-        raise CaseError("must not begin or end with white space", join(key, "name"), name)
-    if not name.isprintable():
-        raise CaseError("must not hold control characters", join(key, "name"), name)
+    _check_set_name(out, key)
     given = [k for k in FORCE_KINDS if k in raw]
     if len(given) != 1:
         reason = "give one of force, traction, body, gravity"

@@ -374,17 +374,13 @@ def cohesive_response(
 
 
 def dilatation_force(
-    s: ArrayLike,
-    R: ArrayLike,
-    K0: float,
-    n: float,
-    softening: str = "none",
-    tail: float = 0.0,
-    stretch: ArrayLike | None = None,
-) -> tuple[Array, Array, Array]:
+    s: ArrayLike, R: ArrayLike, K0: float, n: float, softening: str = "none",
+    tail: float = 0.0, stretch: ArrayLike | None = None,
+) -> tuple[Array, Array, Array]:  # fmt: skip
     """The force the many-body term measures a bond by, with its two ``s``-derivatives, [m].
 
-    Eq. 11 up to the peak ``s_d``, where its stiffness is zero.  A branch that
+    Arguments as in :func:`cohesive_response`.  Eq. 11 up to the peak ``s_d``,
+    where its stiffness is zero.  A branch that
     ends at zero force at ``s_f`` (``"linear"``, ``"exponential"``) is followed
     by a smooth step down, ``F_d (1 - 3 u^2 + 2 u^3)`` with ``u = (s - s_d) /
     (s_f - s_d)``, zero past ``s_f``; Eq. 11 itself otherwise (``"none"``,

@@ -129,6 +129,18 @@ height = 30.0
 """A small case text: a 20 x 30 plate pulled in y (spacing 2)."""
 
 
+SOLID_3D = """[material]
+E = 2.0e4
+tensile_strength = 5.0
+[particles]
+arrangement = "simple_cubic"
+spacing = 1.0
+[geometry]
+dim = 3
+"""
+"""The head of a 3D case: the paper's material on a simple cubic lattice of spacing 1 mm."""
+
+
 def tension_plate(
     arrangement: str = "square",
     width: float = 10.0,

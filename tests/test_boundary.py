@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 import scipy.sparse.linalg as spl
-from _builders import grid2, grid3, support, supports_3d, tension_supports
+from _builders import SOLID_3D, grid2, grid3, support, supports_3d, tension_supports
 
 from pldem import cli
 from pldem import kernels as kn
@@ -42,16 +42,6 @@ thickness = 1.0
 [particles]
 spacing = 1.0
 [geometry]
-"""
-
-SOLID_3D = """[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-arrangement = "simple_cubic"
-spacing = 1.0
-[geometry]
-dim = 3
 """
 
 

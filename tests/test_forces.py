@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from _builders import SOLID_3D
 
 from pldem.case import build_setup, load_case
 from pldem.loads import LoadControl
@@ -305,16 +306,9 @@ def test_shipped_remote_traction_case_passes_its_peak(tmp_path):
 
 def test_tractions_on_3d_faces_resolve_to_traction_times_area():
     """A 6 x 10 x 4 mm box: a proportional pull on top, a constant pressure on the front."""
-    text = """
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-arrangement = "simple_cubic"
-spacing = 1.0
-[geometry]
-dim = 3
-lower = [0.0, 0.0, 0.0]
+    text = (
+        SOLID_3D
+        + """lower = [0.0, 0.0, 0.0]
 upper = [6.0, 10.0, 4.0]
 [[supports]]
 name = "bottom"
@@ -334,6 +328,7 @@ steps = 2
 [fracture]
 enabled = false
 """
+    )
     setup, _, history = run(text)
     totals = setup.model.loads.totals()
     np.testing.assert_allclose(totals["pull"], [0.0, 0.01 * 6 * 4, 0.0], atol=1e-15)

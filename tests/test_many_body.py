@@ -57,20 +57,33 @@ def _dense_tangent(model, resp):
     return A + np.stack([many_body_product(model, resp, eye[k]) for k in range(model.n_dofs)], 1)
 
 
+def _fd_tangent(model, u, intact, h, max_elongation=None):
+    """Central differences of the internal force, column by column [n_dofs, n_dofs]."""
+    n = model.n_dofs
+    fd = np.empty((n, n))
+    for k in range(n):
+        e = np.zeros(n)
+        e[k] = h
+        f = [
+            internal_force(
+                model,
+                pair_response(
+                    model, u + sign * e.reshape(u.shape), intact, max_elongation=max_elongation
+                ),
+            )  # fmt: skip
+            for sign in (1.0, -1.0)
+        ]
+        fd[:, k] = (f[0] - f[1]) / (2 * h)
+    return fd
+
+
 @pytest.mark.parametrize("arrangement, upper, kappa", CASES)
 def test_tangent_matches_finite_differences(arrangement, upper, kappa):
     model, u, intact = _random_state(arrangement, upper, kappa, seed=3)
     resp = pair_response(model, u, intact, clip=False)
     A = _dense_tangent(model, resp)
     n = model.n_dofs
-    h = 1e-7
-    fd = np.empty((n, n))
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = h
-        fp = internal_force(model, pair_response(model, u + e.reshape(u.shape), intact))
-        fm = internal_force(model, pair_response(model, u - e.reshape(u.shape), intact))
-        fd[:, k] = (fp - fm) / (2 * h)
+    fd = _fd_tangent(model, u, intact, 1e-7)
     assert np.linalg.norm(A - fd) / np.linalg.norm(fd) < 1e-6
     np.testing.assert_allclose(A, A.T, atol=1e-10 * np.abs(A).max())
     v = np.random.default_rng(1).normal(size=n)  # the matrix-free product is the same operator
@@ -282,16 +295,6 @@ def test_tangent_with_softening_bonds_matches_finite_differences(softening, dama
         hist = np.where(rng.random(x.size) < 0.5, 1.3 * np.abs(e0), 0.0)
     resp = pair_response(model, u, intact, clip=False, max_elongation=hist)
     A = _dense_tangent(model, resp)
-    n = model.n_dofs
-    h = 1e-8
-    fd = np.empty((n, n))
-    for k in range(n):
-        e = np.zeros(n)
-        e[k] = h
-        fp = internal_force(model, pair_response(model, u + e.reshape(u.shape), intact,
-                                                 max_elongation=hist))  # fmt: skip
-        fm = internal_force(model, pair_response(model, u - e.reshape(u.shape), intact,
-                                                 max_elongation=hist))  # fmt: skip
-        fd[:, k] = (fp - fm) / (2 * h)
+    fd = _fd_tangent(model, u, intact, 1e-8, hist)
     assert np.linalg.norm(A - fd) / np.linalg.norm(fd) < 1e-6
     np.testing.assert_allclose(A, A.T, atol=1e-10 * np.abs(A).max())

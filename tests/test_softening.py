@@ -362,23 +362,18 @@ def test_strip_in_tension_dissipates_gf_per_crack_area(spacing):
     assert hist[-1].dissipated == pytest.approx(0.0125 * 20.0 * 1.0, rel=0.02)
 
 
-@pytest.mark.parametrize(
-    ("spacing", "poisson", "measured"),
-    [
-        (1.0, 0.18, 1.173),
-        (0.8, 0.18, 1.004),
-        (0.625, 0.18, 1.008),
-        (0.5, 0.18, 1.156),
-        (1.0, 0.4, 1.030),
-        (1.0, 0.3, 1.031),
-        (0.625, 0.3, 1.006),
-        (0.8, 0.0, 1.005),
-    ],  # fmt: skip
-)
-def test_strip_with_the_term_dissipates_as_documented(spacing, poisson, measured):
+STRIP_WITH_THE_TERM = {  # (spacing mm, nu): dissipated / (G_f x ligament), model.md sec. 10
+    (1.0, 0.18): 1.173, (0.8, 0.18): 1.004, (0.625, 0.18): 1.008, (0.5, 0.18): 1.156,
+    (1.0, 0.4): 1.030, (1.0, 0.3): 1.031, (0.625, 0.3): 1.006, (0.8, 0.0): 1.005,
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(("case", "measured"), STRIP_WITH_THE_TERM.items())
+def test_strip_with_the_term_dissipates_as_documented(case, measured):
     """The strip above with the many-body term: the dissipation per ligament area over
     G_f that docs/model.md section 10 reports (within 1 %): G_f where the crack stays one
     row of bonds wide, up to 17 % more where the negative term widens it."""
+    spacing, poisson = case
     model, cal = _dent(spacing, rows=6, poisson=poisson)
     final = 4.0 * cal.final_strain * 2.5 * spacing
     runner = LoadHistoryRunner(model, np.linspace(0, final, 301)[1:], "cholmod")
