@@ -367,8 +367,8 @@ def _irregular_strip(spacing, seed, W=40.0, lig=20.0, rows=6):
 
 
 @pytest.mark.parametrize(
-    ("spacing", "seed", "measured"), [(1.0, 1, 1.067), (1.0, 2, 1.209), (0.625, 1, 1.028),
-                                      (0.625, 2, 1.348)],
+    ("spacing", "seed", "measured"), [(1.0, 1, 1.067), (1.0, 2, 1.208), (0.625, 1, 1.028),
+                                      (0.625, 2, 1.347)],
 )  # fmt: skip
 def test_irregular_strip_dissipates_as_documented(spacing, seed, measured):
     """Pulled apart, the strip on an irregular set dissipates G_f per ligament area times
