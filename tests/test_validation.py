@@ -208,7 +208,7 @@ def test_l_panel_irregular_crack_path_and_peak():
     r = script.run_seed(script.case_text(seed=1), seed=1)
     assert not r.stopped, r.stopped
     peak, at = r.peak()
-    assert peak == pytest.approx(8433.0, rel=0.01) and at == pytest.approx(0.165)
+    assert peak == pytest.approx(8429.0, rel=0.01) and at == pytest.approx(0.165)
     assert r.reaction[-1] < 0.06 * peak
     mid = r.midpoints
     # the first bond to break is at the corner (250, 250): within two spacings
