@@ -360,7 +360,7 @@ def uniaxial_strength(
     branch (``softening``, ``tail``: :func:`pldem.pair_laws.cohesive_response`,
     followed monotonically) the bonds past ``s_d`` keep part of their force and
     the stress still rises: the strength is the peak of the axial stress along
-    the path, found by stepping on from that point and a golden-section search.
+    the path, found by stepping on from that point (:func:`_peak_along`).
     """
     G, A = _kinematics(sample)
     free = [c for c in range(A.shape[1]) if c != axis]
