@@ -398,6 +398,38 @@ def test_many_body_term_gives_the_serial_answer(tmp_path):
     assert np.count_nonzero(owner[i] != owner[j]) > 0, "no broken bond joins two ranks"
 
 
+SOFTENING_MANY_BODY_CASE = (
+    MANY_BODY_CASE.replace(
+        "tensile_strength = 5.0\n", "tensile_strength = 5.0\nfracture_energy = 0.02\n", 1
+    )
+    .replace(
+        "many_body = true\n", 'many_body = true\nsoftening = "exponential"\ndamage = true\n', 1
+    )
+    .replace("y = 0.004", "y = 0.02", 1)
+    .replace("steps = 2", "steps = 8", 1)
+)
+"""The small plate with the whole quasi-brittle model: Poisson's ratio 0.18 through the
+term, f_t and G_f honoured by the exponential branch with damage.  Serially (measured
+2026-12-20): peak 31.9 N at step 2, 90 bonds broken by step 8, 0.168 N mm dissipated."""
+
+
+def test_softening_bonds_with_the_many_body_term_give_the_serial_answer(tmp_path):
+    """Softening bonds with damage, measured by the term's smooth stand-in force
+    (``pair_laws.dilatation_force``), on 2 ranks: the serial history, the same removals."""
+    case = tmp_path / "softening_many_body.toml"
+    case.write_text(SOFTENING_MANY_BODY_CASE)
+    assert "fracture_energy = 0.02" in SOFTENING_MANY_BODY_CASE
+    assert 'softening = "exponential"' in SOFTENING_MANY_BODY_CASE
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+    assert_same_history(tmp_path / "serial", tmp_path / "mpi")
+    h = read_csv_columns(tmp_path / "mpi" / "history.csv")
+    peak = int(np.argmax(np.abs(h["reaction"])))
+    assert 0 < peak < h["step"].size - 1  # the softening branch was travelled
+    assert h["broken_bonds"][-1] > 50 and h["dissipated"][-1] > 0
+
+
 def test_decomposition_reproduces_the_many_body_force_energy_and_product():
     """Without MPI, the many-body term (Eq. 8) with broken bonds on 3 ranks: every rank's
     owned force entries, the energies of its owned pairs and its tangent product at owned
