@@ -105,6 +105,24 @@ def test_calibration_holds_on_seeds_it_never_saw(arrangement, disorder, cells):
     assert cal.poisson_ratio == pytest.approx(NU[arrangement], abs=0.003)
 
 
+@pytest.mark.parametrize(
+    ("arrangement", "disorder", "nu"),
+    [("perturbed_simple_cubic", 0.3, 0.241), ("poisson_disc", 0.0, 0.250)],
+)
+def test_3d_calibration_holds_on_a_seed_it_never_saw(arrangement, disorder, nu):
+    """3D: E and f_t of a fresh sample (seed 100, 12 spacings a side, about 1700
+    particles) within 3 % of the request.  Measured 2026-12-20: perturbed simple cubic
+    E +0.02 %, f_t +0.16 % (seed 101: +0.16, +0.19 %); Poisson disc -0.86, -0.53 %
+    (seed 101: -0.15, +0.28 %); central forces give nu 0.24-0.25 in 3D."""
+    cal = calibrate_irregular(E, FT, arrangement, 1.0, disorder=disorder, dim=3)
+    assert cal.dim == 3 and cal.samples == len(CALIBRATION_SEEDS)
+    m = measure(cal, UNSEEN[0], dim=3, cells=12)
+    assert m.youngs_modulus == pytest.approx(E, rel=0.03)
+    assert m.tensile_strength == pytest.approx(FT, rel=0.03)
+    assert m.poisson_ratio == pytest.approx(nu, abs=0.005)
+    assert cal.poisson_ratio == pytest.approx(nu, abs=0.005)
+
+
 def test_calibration_scales_with_spacing_and_thickness():
     """The constants measured at spacing 2.5 mm and thickness 3 mm meet the request too."""
     cal = calibrate_irregular(E, FT, "perturbed_square", 2.5, thickness=3.0, disorder=0.3)

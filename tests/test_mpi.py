@@ -469,6 +469,27 @@ def test_decomposition_reproduces_the_many_body_force_energy_and_product():
     assert energy == pytest.approx(float(resp.energy.sum()), rel=1e-12)
 
 
+IRREGULAR_CASE = CASE.replace(
+    'arrangement = "square"\n',
+    'arrangement = "perturbed_square"\ndisorder = 0.3\nseed = 1\n',
+    1,
+)
+"""The small cracked plate on a perturbed square set (calibrated by homogenisation)."""
+
+
+def test_irregular_set_gives_the_serial_answer(tmp_path):
+    """A seeded perturbed square set on 2 ranks: the same particles on every rank (the
+    seed), the same homogenised constants, the serial history and removal sequence."""
+    assert 'arrangement = "perturbed_square"' in IRREGULAR_CASE
+    case = tmp_path / "irregular.toml"
+    case.write_text(IRREGULAR_CASE)
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+    assert_same_history(tmp_path / "serial", tmp_path / "mpi")
+    assert read_csv_columns(tmp_path / "mpi" / "removals.csv")["bond"].size > 50
+
+
 def test_force_control_and_its_switch_give_the_serial_answer(tmp_path):
     """Prescribed forces enter the residual through the local numbering: a notched strip
     pulled by a force on top, switching to load control past its peak, on 2 ranks."""
