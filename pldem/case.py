@@ -67,6 +67,7 @@ from .case_schema import (
     validate,
 )
 from .constraints import DirichletSet
+from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, plan_run
 from .equilibrium import NewtonOptions, OpeningControl
 from .files import MAX_CASE_BYTES, UnusableFileError, check_regular, read_text
 from .geometry import (
@@ -82,7 +83,7 @@ from .geometry import (
 )
 from .homogenisation import calibrate_irregular
 from .linear_solvers import make_linear_solver, rigid_body_modes
-from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
+from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions, loaded_set
 from .loads import (
     ExternalLoads,
     LoadControl,
@@ -356,6 +357,8 @@ class Case:
     title : str
     material, particles, geometry, potential, supports, loading, fracture, solver, output
         Typed sections.
+    dynamics : DynamicRunOptions or None
+        The ``[dynamics]`` section: the case runs explicitly in time.
     overrides : tuple of (str, value)
         The overrides applied to the source (``pldem run --set``), in order;
         ``text`` is then the effective case.
@@ -376,6 +379,7 @@ class Case:
     output: OutputOptions
     overrides: tuple[Override, ...] = ()
     forces: tuple[Force, ...] = ()
+    dynamics: DynamicRunOptions | None = None
 
 
 @dataclass(frozen=True)
@@ -405,6 +409,9 @@ class Setup:
     bounds : (tuple, tuple)
         Bounding box ``(lower, upper)`` of the body as given (mm): the
         rectangle/box, the outline's or the mesh's.
+    dynamics : DynamicRun or None
+        An explicit run (``[dynamics]``): then ``load_factors`` holds the step numbers of
+        its records and ``output.every`` counts steps.
     """
 
     model: Model
@@ -419,13 +426,29 @@ class Setup:
     loaded_component: int = 0
     control: OpeningControl | LoadControl | None = None
     bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
+    dynamics: DynamicRun | None = None
 
     def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
         """The :class:`~pldem.loading.LoadHistoryRunner` of this setup.
 
         ``load_factors`` replaces the targets (e.g. the first few); ``overrides``
-        go to the runner (``equilibrium``, ``state``, ``removals``, ...).
+        go to the runner (``equilibrium``, ``state``, ``removals``, ...).  With
+        ``dynamics``, a :class:`~pldem.dynamic_run.DynamicRunner` (serial only;
+        ``equilibrium`` then only says where the run is).
         """
+        if self.dynamics is not None:
+            eq = overrides.get("equilibrium")
+            if eq is not None and eq.share.distributed:
+                raise ValueError("a [dynamics] run is serial only; run it without mpirun")
+            return DynamicRunner(
+                self.model,
+                self.dynamics,
+                load_factors,
+                fracture=self.fracture,
+                state=overrides.get("state"),
+                removals=overrides.get("removals"),
+                loaded=self.loaded_set,
+            )
         kwargs: dict[str, Any] = dict(
             linear_solver=self.linear_solver,
             newton=self.newton,
@@ -896,6 +919,11 @@ def _sections(data: dict, text: str, source: str) -> Case:
         solver=Solver(linear_spec, NewtonOptions.from_data(sv["newton"], "solver.newton")),
         output=OutputOptions.from_data(data["output"], "output"),
         forces=forces,
+        dynamics=(
+            DynamicRunOptions.from_data(data["dynamics"], "dynamics")
+            if "dynamics" in data
+            else None
+        ),
     )
 
 
@@ -1400,6 +1428,19 @@ def _build_setup(case: Case) -> Setup:
             LoadControl() if lo.control.type == "load" else _opening_control(lo.control, particles)
         )
         targets = targets * lo.control.opening  # the steps are fractions of the final opening
+    output, dynamics = case.output, None
+    if case.dynamics is not None:
+        if control is not None:
+            raise CaseError(
+                "a [dynamics] run follows the load factor in time; remove loading.control",
+                "loading.control.type",
+                lo.control.type if lo.control is not None else "",
+            )
+        value = loaded_set(model, loaded_name)[2] if model.constraints else 0.0
+        dynamics = plan_run(model, case.dynamics, value)
+        targets = dynamics.record_steps
+        # a VTU every `output.every` records: the session counts steps
+        output = replace(output, every=output.every * dynamics.record_every)
     return Setup(
         model=model,
         calibration=cal,
@@ -1408,11 +1449,12 @@ def _build_setup(case: Case) -> Setup:
         newton=case.solver.newton,
         fracture=case.fracture,
         stepping=lo.stepping,
-        output=case.output,
+        output=output,
         loaded_set=loaded_name,
         loaded_component=axis,
         control=control,
         bounds=_body_bounds(g, mesh),
+        dynamics=dynamics,
     )
 
 

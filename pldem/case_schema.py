@@ -41,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .dynamic_run import DynamicRunOptions
 from .equilibrium import NewtonOptions
 from .geometry import polygon_plane
 from .linear_solvers import SOLVERS
@@ -1271,6 +1272,13 @@ SCHEMA = Table(
             "solver settings",
         ),
         "output": Key(OutputOptions.table(), {}, "", "output settings"),
+        "dynamics": Key(
+            DynamicRunOptions.table(),
+            ABSENT,
+            "",
+            "run explicitly in time instead of quasi-statically (docs/model.md, section 13)",
+            default_text="absent (quasi-static run)",
+        ),
     },
     rule=_top_rule,
 )

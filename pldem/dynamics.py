@@ -248,6 +248,7 @@ def integrate(
     safety: float = 0.8,
     callback: Callable[[DynamicRecord], None] | None = None,
     damped: float = 0.0,
+    removed: list[tuple[int, int, float, float]] | None = None,
 ) -> DynamicsResult:
     """Integrate the equations of motion with velocity Verlet.
 
@@ -272,6 +273,13 @@ def integrate(
         Called with every :class:`DynamicRecord`.
     damped : float
         Energy taken by damping before ``state`` (N mm), when continuing a run.
+    removed : list, optional
+        Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed.
+
+    The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
+    the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
+    on the free DOFs (trapezoidal rule) is part of ``external_work`` and the reaction
+    is ``f_int - f_ext`` on the loaded set, as in the quasi-static runner.
 
     Returns
     -------
@@ -298,6 +306,11 @@ def integrate(
     loaded = next((s for s in model.constraints if s.name == set_name), None)
     loaded_dofs = loaded.indices * model.dim + comp if loaded is not None else None
 
+    def external(lam: float) -> Array:
+        f_ext = model.external_force(lam)
+        return np.zeros(model.n_dofs) if f_ext is None else f_ext
+
+    p_ext = external(new.load_factor)
     resp = pair_response(model, new.u, new.intact)
     f = internal_force(model, resp)
     c = opts.viscous_damping
@@ -315,7 +328,7 @@ def integrate(
             time=float(t),
             load_factor=new.load_factor,
             displacement=new.load_factor * comp_value,
-            reaction=float(f[loaded_dofs].sum()) if loaded_dofs is not None else 0.0,
+            reaction=float((f - p_ext)[loaded_dofs].sum()) if loaded_dofs is not None else 0.0,
             broken_now=broken_since,
             broken_bonds=int(np.count_nonzero(model.pairs.bonded & ~new.intact)),
             energy=float(resp.energy.sum()),
@@ -334,22 +347,31 @@ def integrate(
             dt = stable_time_step(model, new.u, new.intact, m, safety)
         # first half kick with the damping force d1 of v_n, then drift
         v_n = v[free].copy()
+        g = p_ext[free] - f[free]  # unbalanced force
         d1 = c * m[free] * v_n
         if alpha:
-            d1 += alpha * np.abs(f[free]) * np.sign(v_n)
-        v_half = v_n + 0.5 * dt * (-f[free] - d1) / m[free]
+            d1 += alpha * np.abs(g) * np.sign(v_n)
+        v_half = v_n + 0.5 * dt * (g - d1) / m[free]
         f_c_old = f[lay.prescribed].copy()
         u_c_old = u[lay.prescribed].copy()
-        u[free] += dt * v_half
+        p_old = p_ext[free]
+        du_free = dt * v_half
+        u[free] += du_free
         t += dt
         lam = float(path(t))
         u[lay.prescribed] = lam * values
         v[lay.prescribed] = (u[lay.prescribed] - u_c_old) / dt
         new.load_factor = lam
+        p_ext = external(lam)
         resp = pair_response(model, new.u, new.intact)
         if opts.break_bonds:
             idx = bonds_to_break(resp.s, model.constants.s_break, new.intact, "all")
             if idx.size:
+                if removed is not None:
+                    ratio = resp.s[idx] / model.constants.s_break[idx]
+                    removed.extend(
+                        (new.step + 1, int(b), lam, float(q)) for b, q in zip(idx, ratio)
+                    )
                 new.dissipated += float(resp.bond_energy[idx].sum())
                 new.intact[idx] = False
                 broken_since += idx.size
@@ -359,11 +381,12 @@ def integrate(
         f = internal_force(model, resp)
         new.external_work += 0.5 * float(
             np.dot(f_c_old + f[lay.prescribed], u[lay.prescribed] - u_c_old)
-        )
+        ) + 0.5 * float(np.dot(p_old + p_ext[free], du_free))
         # second half kick; the viscous part of d2 is implicit in v_{n+1} (so it never
         # limits dt), the local part uses the sign of v_{n+1/2}
-        local = alpha * np.abs(f[free]) * np.sign(v_half) if alpha else 0.0
-        v_new = (v_half + 0.5 * dt * (-f[free] - local) / m[free]) / (1.0 + 0.5 * c * dt)
+        g = p_ext[free] - f[free]
+        local = alpha * np.abs(g) * np.sign(v_half) if alpha else 0.0
+        v_new = (v_half + 0.5 * dt * (g - local) / m[free]) / (1.0 + 0.5 * c * dt)
         d2 = c * m[free] * v_new + local
         # damping work: each half-kick impulse times the mean velocity across it
         if c or alpha:

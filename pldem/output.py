@@ -121,6 +121,11 @@ _HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
         solver.newton.inertia; 0 otherwise)
     opening | length | controlled opening under opening control (the conjugate displacement w
         under load control past its switch); 0 otherwise
+    time | s | explicit run ([dynamics]): simulated time of the record
+    kinetic_energy | energy | explicit run: kinetic energy of the free particles; external_work
+        = energy + kinetic_energy + dissipated + damped
+    damped | energy | explicit run: energy taken by viscous and local damping so far
+        (cumulative)
     """
 )
 """Unit and meaning of the ``history.csv`` columns (docs/output.md)."""

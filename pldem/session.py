@@ -103,7 +103,9 @@ StepHook = Callable[[StepRecord, State], None]
 
 def run_options(setup) -> str:
     """The settings besides the model that fix a history, as text for the fingerprint."""
-    return repr((setup.linear_solver, setup.newton, setup.fracture, setup.stepping, setup.control))
+    options = (setup.linear_solver, setup.newton, setup.fracture, setup.stepping, setup.control)
+    dynamics = getattr(setup, "dynamics", None)  # an explicit run: its options and step too
+    return repr(options if dynamics is None else (*options, dynamics))
 
 
 class RunError(Exception):
