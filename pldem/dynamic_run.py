@@ -131,7 +131,7 @@ class DynamicRun:
 
     @property
     def record_steps(self) -> Array:
-        """Step numbers of the records [k] (floats: the runner's targets); the last is ``n_steps``."""
+        """Step numbers of the records [k] (floats: the runner's targets), ending at ``n_steps``."""
         steps = np.arange(self.record_every, self.n_steps, self.record_every)
         return np.append(steps, self.n_steps).astype(float)
 
@@ -215,6 +215,11 @@ class ExplicitSolver:
 
     def restore(self, snapshot: dict) -> None:
         """Nothing to rebuild."""
+
+
+def _shifted(path: Callable[[float], float], t0: float) -> Callable[[float], float]:
+    """``path`` seen from ``t0``: the load of a chunk of steps that starts there."""
+    return lambda t: path(t0 + t)
 
 
 class DynamicRunner(LoadHistoryRunner):
@@ -354,7 +359,7 @@ class DynamicRunner(LoadHistoryRunner):
                 self.state,
                 run.dt,
                 n,
-                load=lambda t, t0=t0: run.load_factor(t0 + t),
+                load=_shifted(run.load_factor, t0),
                 options=opts,
                 velocity=self.velocity,
                 damped=self.damped,

@@ -51,6 +51,8 @@ def test_shipped_case_parses_and_builds(path):
     assert 0 < setup.model.particles.count <= 5000
     lf = setup.load_factors  # load factors, or openings (mm) under opening control
     final = 1.0 if setup.control is None else case.loading.control.opening
+    if setup.dynamics is not None:  # an explicit run: the step numbers of its records
+        final = setup.dynamics.n_steps
     assert np.all(np.diff(lf) > 0) and lf[0] > 0 and lf[-1] == pytest.approx(final)
     assert setup.loaded_set in {s.name for s in setup.model.constraints}
     assert case.title

@@ -241,7 +241,7 @@ def test_prescribed_forces_drive_a_dynamic_run_with_their_work_in_the_balance():
     """A traction on the top of the strip (no moving support): the forces' work is the
     external work, and under slow damped loading the end state is the static one
     (reaction of the fixed bottom = -applied load, to 1 %)."""
-    text = STRIP.replace('displacement = { y = 0.01 }\n', "").replace(
+    text = STRIP.replace("displacement = { y = 0.01 }\n", "").replace(
         "[loading]", '[[forces]]\nname = "pull"\nregion = "top"\ntraction = { y = 1.0 }\n[loading]'
     )
     text += "[dynamics]\ndensity = 2.4e-9\nduration = 1e-3\nviscous_damping = 5e4\n"
@@ -263,7 +263,8 @@ def test_prescribed_forces_drive_a_dynamic_run_with_their_work_in_the_balance():
 def test_shipped_dynamic_notched_plate_branches(tmp_path):
     """cases/dynamic_notched_plate.toml as shipped (3321 particles, ~330 steps): the crack
     from the notch branches: broken bonds past the middle of the ligament both well above
-    and well below the notch plane, and the energy balance holds to 3 % (measured 1.4 % at safety 0.3; 2.7 % at 0.5: O(dt))."""
+    and well below the notch plane, and the energy balance holds to 3 % (measured 1.4 % at
+    safety 0.3; 2.7 % at 0.5: O(dt))."""
     case = ROOT / "cases" / "dynamic_notched_plate.toml"
     out = tmp_path / "out"
     assert run_cli.main([str(case), "-o", str(out), "-q"]) == 0
