@@ -69,7 +69,8 @@ class DynamicRunOptions(Options):
         None,
         POSITIVE,
         "s",
-        "explicit time step (rounded down so that a whole number of steps fills `duration`)",
+        "explicit time step, at most the stable step (rounded down so that a whole number of "
+        "steps fills `duration`)",
         default_text="`safety` x the stable step",
     )
     safety: float = option(
@@ -156,12 +157,19 @@ def plan_run(model: Model, options: DynamicRunOptions, loaded_value: float) -> D
         Naming the ``dynamics`` key and value of a run that cannot be planned.
     """
     o = options
+    masses = dof_masses(model, o.density)
+    st = initial_state(model)
+    stable = stable_time_step(model, st.u, st.intact, masses, 1.0)
     if o.time_step is not None:
+        if o.time_step > stable:
+            raise CaseError(
+                f"above the stable step {stable:.4g} s of the undeformed body (Gershgorin bound)",
+                "dynamics.time_step",
+                o.time_step,
+            )
         dt = o.time_step
     else:
-        masses = dof_masses(model, o.density)
-        st = initial_state(model)
-        dt = stable_time_step(model, st.u, st.intact, masses, o.safety)
+        dt = o.safety * stable
         if not math.isfinite(dt):
             raise CaseError("no free DOF has stiffness", "dynamics.safety", o.safety)
     n_steps = max(1, math.ceil(o.duration / dt * (1.0 - 1e-12)))

@@ -217,6 +217,7 @@ def test_resume_refuses_changed_dynamics(fast_reference, tmp_path, capsys):
         ("duration", '"long"', "dynamics.duration = 'long'"),
         ("safety", "0.0", "dynamics.safety = 0.0"),
         ("velocity", "0.0", "dynamics.velocity = 0.0"),
+        ("time_step", "2e-6", "dynamics.time_step = 2e-06: above the stable step 2.449e-07 s"),
     ],
 )
 def test_bad_dynamics_keys_are_one_line_and_exit_2(tmp_path, capsys, key, value, message):
@@ -282,3 +283,15 @@ def test_shipped_dynamic_notched_plate_branches(tmp_path):
     y = mid[ahead, 1]
     assert np.any(y > 10.25 + 4.0) and np.any(y < 10.25 - 4.0)
     assert np.any(np.abs(mid[:, 1] - 10.25) < 1.0)  # and the crack leaves the notch tip
+
+
+def test_pldem_info_shows_the_explicit_run(capsys):
+    from pldem.cli import info as info_cli
+
+    case = ROOT / "cases" / "dynamic_notched_plate.toml"
+    assert info_cli.main([str(case)]) == 0
+    text = capsys.readouterr().out
+    plan = build_setup(load_case(case)).dynamics
+    assert plan is not None
+    assert f"{plan.n_steps} steps of {plan.dt:.4g} s to 2e-05 s" in text
+    assert "VTU every 5 row(s)" in text

@@ -259,6 +259,18 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
             "loaded set",
             escape(f"'{setup.loaded_set}', {axis} displacement {value:g} at full load"),
         )
+    if setup.dynamics is not None:  # an explicit run: time, not load steps
+        dyn, o = setup.dynamics, setup.dynamics.options
+        t.add_row("explicit run", f"{dyn.n_steps} steps of {dyn.dt:.4g} s to {o.duration:.4g} s")
+        t.add_row("load factor", f"{dyn.rate:.4g} per s: {dyn.rate * o.duration:.4g} at the end")
+        t.add_row("damping", f"viscous {o.viscous_damping:g} 1/s, local {o.local_damping:g}")
+        t.add_row("rows", f"{dyn.record_steps.size}, every {dyn.record_every} steps")
+        t.add_row("fracture", "each bond in the step it passes s_d" if setup.fracture.enabled
+                  else "disabled")  # fmt: skip
+        every = setup.output.every // dyn.record_every
+        t.add_row("output", escape(f"{setup.output.directory} (VTU every {every} row(s))"))
+        console.print(t)
+        return
     ctrl = setup.control
     if ctrl is None:
         t.add_row("steps", f"{lf.size} (load factor {lf[0]:.4g} ... {lf[-1]:.4g})")
