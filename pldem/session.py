@@ -278,7 +278,12 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
     return setup, case, ck, notes
 
 
-def _prepare(args: argparse.Namespace, writes: bool) -> Job:
+def _serial_only(setup: Setup, distributed: bool) -> None:
+    if distributed and setup.dynamics is not None:
+        raise RunError("a [dynamics] run is serial only for now; run it without mpirun")
+
+
+def _prepare(args: argparse.Namespace, writes: bool, distributed: bool = False) -> Job:
     """Build the job; only with ``writes`` is the output directory locked and prepared.
 
     The directory is locked (:func:`pldem.outdir.lock_directory`) before it is
@@ -302,6 +307,7 @@ def _prepare(args: argparse.Namespace, writes: bool) -> Job:
         lock = _lock(outdir) if writes else None
         try:
             setup, case, ck, notes = _prepare_resume(args, case, outdir, writes)
+            _serial_only(setup, distributed)
         except BaseException:
             if lock is not None:
                 lock.release()
@@ -309,6 +315,7 @@ def _prepare(args: argparse.Namespace, writes: bool) -> Job:
         held = _lock_notes(lock) if lock is not None else ()
         return Job(setup, case, outdir, ck, lock, held + notes)
     setup = build_setup(case)
+    _serial_only(setup, distributed)
     if not writes:
         return Job(setup, case, outdir, None)
     created = _make_directory(outdir)
@@ -336,7 +343,7 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
 
     job, error = None, ""
     try:
-        job = _prepare(args, writes=comm.rank == 0)
+        job = _prepare(args, writes=comm.rank == 0, distributed=True)
     except (CaseError, RunError) as exc:
         error = str(exc)
     errors = comm.gather(error)
