@@ -85,7 +85,8 @@ def test_slow_damped_dynamics_gives_the_quasi_static_curve_up_to_the_peak(curves
     """Reaction at matching displacements within 2 % from 10 % of the peak displacement to
     the peak (measured: 1.3 %, largest at the start, where the loaded edge is set moving at
     once), and the same peak within 2 % (measured 0.09 %).  Duration 2 ms: ~290 wave
-    transits of the strip; c = 5e4 1/s is about a tenth of critical for its first mode."""
+    transits of the strip; c = 5e4 1/s is about 5 % of critical for its first mode
+    (omega_1 = pi sqrt(E / rho) / H = 4.5e5 1/s)."""
     qs, dyn = curves
     k = int(np.argmax(qs["reaction"]))
     u_peak, f_peak = qs["displacement"][k], qs["reaction"][k]
@@ -235,6 +236,16 @@ def test_dynamics_refuses_a_required_key_missing_and_opening_control(tmp_path, c
     path.write_text(STRIP + "[dynamics]\nduration = 1e-4\n", encoding="utf-8")
     assert run_cli.main([str(path), "-o", str(tmp_path / "out"), "-q"]) == 2
     assert "dynamics.density" in capsys.readouterr().err
+    control = (
+        '[loading.control]\ntype = "opening"\na = [5.0, 9.0]\nb = [5.0, 12.0]\n'
+        "direction = [0.0, 1.0]\nopening = 0.01\n"
+    )
+    path.write_text(strip(**FAST).replace("[fracture]", control + "[fracture]"), encoding="utf-8")
+    assert run_cli.main([str(path), "-o", str(tmp_path / "out"), "-q"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "remove loading.control" in err, err
+    assert "loading.control.type = 'opening'" in err
+    assert not (tmp_path / "out").exists()
 
 
 # -- prescribed forces ---------------------------------------------------------------

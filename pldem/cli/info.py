@@ -265,7 +265,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         t.add_row("load factor", f"{dyn.rate:.4g} per s: {dyn.rate * o.duration:.4g} at the end")
         t.add_row("damping", f"viscous {o.viscous_damping:g} 1/s, local {o.local_damping:g}")
         t.add_row("rows", f"{dyn.record_steps.size}, every {dyn.record_every} steps")
-        t.add_row("fracture", "each bond in the step it passes s_d" if setup.fracture.enabled
+        t.add_row("fracture", "each bond in the step it passes s_break" if setup.fracture.enabled
                   else "disabled")  # fmt: skip
         every = setup.output.every // dyn.record_every
         t.add_row("output", escape(f"{setup.output.directory} (VTU every {every} row(s))"))
