@@ -7,6 +7,7 @@ resume, the validation of its keys and the shipped dynamic case.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -341,3 +342,35 @@ def test_mpirun_refuses_a_dynamic_run_before_writing(tmp_path):
         "pldem: error: a [dynamics] run is serial only for now; run it without mpirun"
     ]
     assert not out.exists()
+
+
+# -- inertia ---------------------------------------------------------------------------
+def test_a_suddenly_moved_edge_sends_the_1d_wave_of_the_strip():
+    """A 10 x 60 mm strip (671 particles, no notch, no damping) whose top starts at
+    v = 100 mm/s: the top reaction is the impedance force rho c v A of the bar (measured
+    +2.9 % at half a transit), nothing reaches the fixed bottom before the wave (below 1 %
+    up to 0.8 transits), the front arrives after one transit H / c (half the force at
+    1.002 H / c) and the fixed end doubles it (2.03 at 1.5 transits); c = sqrt(E / rho)
+    with the strip's own quasi-static modulus (21570 MPa)."""
+    text = (
+        STRIP.replace("height = 20.0", "height = 60.0")
+        .replace("[[geometry.cracks]]\nstart = [-1.0, 10.5]\nend = [3.0, 10.5]\n", "")
+        .replace("enabled = true", "enabled = false")
+    )
+    height, width, v, rho = 60.0, 10.0, 100.0, 2.4e-9
+    static = build_setup(load_case(text)).make_runner(np.array([0.01])).run()[-1]
+    modulus = static.reaction / (static.displacement / height) / width
+    c = math.sqrt(modulus / rho)
+    transit = height / c
+    force = rho * c * v * width  # thickness 1 mm
+    dyn = f"[dynamics]\ndensity = {rho}\nduration = {2 * transit}\nvelocity = {v}\n"
+    dyn += f"output_interval = {transit / 100}\n"
+    recs = build_setup(load_case(text + dyn)).make_runner().run()
+    t = np.array([r.time for r in recs]) / transit
+    top = np.array([r.reaction for r in recs]) / force
+    bottom = -np.array([r.reactions["bottom"][1] for r in recs]) / force
+    assert np.interp(0.5, t, top) == pytest.approx(1.0, abs=0.05)
+    assert np.max(np.abs(bottom[t <= 0.8])) < 0.01
+    arrival = t[np.argmax(bottom > 0.5)]
+    assert arrival == pytest.approx(1.0, abs=0.05)
+    assert np.interp(1.5, t, bottom) == pytest.approx(2.0, abs=0.1)
