@@ -154,6 +154,7 @@ def test_pldem_run_writes_the_dynamic_history_and_series(fast_reference):
     np.testing.assert_allclose(cols["load_factor"], cols["time"] / 2e-4, rtol=1e-9)
     assert cols["kinetic_energy"][0] == 0 and cols["kinetic_energy"].max() > 0
     assert cols["broken_bonds"][-1] > 0 and np.all(cols["newton_iterations"] == 0)
+    assert np.all(cols["released"] == 0)
     pvd = read_pvd(out / "result.pvd")  # (load factor, file) per row: output.every = 1 row
     assert [f for _, f in pvd] == [vtu_name(int(s)) for s in cols["step"]]
     np.testing.assert_allclose([t for t, _ in pvd], cols["load_factor"])
