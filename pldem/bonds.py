@@ -47,6 +47,8 @@ class CutCause(IntEnum):
     """It passes through a notch."""
     BOUNDARY = 4
     """It leaves the body through its outline or mesh surface (or crosses a zero-width slit)."""
+    RIGID = 5
+    """It joins the body to a rigid platen's wall particle (:mod:`pldem.rigid`): contact only."""
 
 
 @dataclass(frozen=True)

@@ -119,6 +119,7 @@ from .particles import (
     lattice_offsets,
     refit_radii,
 )
+from .rigid import RigidPlane, attach_planes
 
 __all__ = [
     "Case",
@@ -276,6 +277,8 @@ class Support:
     region: str | tuple[float, ...]
     components: tuple[int, ...]
     values: tuple[float, ...]
+    rigid: RigidPlane | None = None
+    """A ``[[rigid_bodies]]`` platen: its wall particles, not ``region``, are the set."""
 
     @property
     def max_value(self) -> float:
@@ -848,6 +851,13 @@ def _sections(data: dict, text: str, source: str) -> Case:
         supports.append(
             Support(s["name"], region, tuple(c for c, _ in comps), tuple(v for _, v in comps))
         )
+    for b in data["rigid_bodies"]:
+        moved = tuple(float(b["displacement"].get(c, 0.0)) for c in COMPONENTS[:dim])
+        norm = math.sqrt(sum(v * v for v in b["normal"]))
+        plane = RigidPlane(
+            b["name"], tuple(b["point"]), tuple(v / norm for v in b["normal"]), b["width"], moved
+        )
+        supports.append(Support(b["name"], "rigid plane", tuple(range(dim)), moved, plane))
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
     forces = _forces(data, dim)
@@ -1212,6 +1222,8 @@ def _constraints(case: Case, particles: Particles) -> tuple[DirichletSet, ...]:
     sets = []
     names = [f"{a}{e}" for a in COMPONENTS[: particles.dim] for e in ("min", "max")]
     for k, s in enumerate(case.supports):
+        if s.rigid is not None:  # its wall particles: pldem.rigid.attach_planes
+            continue
         idx = _region_indices(particles, s.region, particles.spacing)
         if idx.size == 0:
             value: Any = s.region if isinstance(s.region, str) else dict(zip(names, s.region))
@@ -1359,6 +1371,12 @@ def _build_setup(case: Case) -> Setup:
     _check_rigid_modes(constraints, particles)
     _, loaded_name, axis = _loaded(case)
     loads = _loads(case, particles)
+    planes = tuple(s.rigid for s in case.supports if s.rigid is not None)
+    if planes:  # the wall particles follow the body's, whose indices the sets above keep
+        particles, pairs, walls = _core(
+            "rigid_bodies", attach_planes, particles, pairs, planes, case.potential.horizon
+        )
+        constraints = constraints + walls
     if loads is not None and all(s.max_value == 0.0 for s in case.supports):
         axis = _force_axis(case)  # load control: the forces set the loading axis
     _check_lattice_stable(case, spacing)

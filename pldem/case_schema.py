@@ -636,10 +636,32 @@ def _loaded_set_rule(raw: dict, out: dict, key: str) -> None:
     for k, name in enumerate(names):
         if name in names[:k]:
             raise CaseError("support names must be unique", f"supports[{k}].name", name)
+    dim = out["geometry"]["dim"]
+    for k, body in enumerate(out["rigid_bodies"]):
+        path = f"rigid_bodies[{k}]"
+        if body["name"] in names:
+            raise CaseError(
+                "must differ from every support's and rigid body's name",
+                join(path, "name"),
+                body["name"],
+            )
+        names.append(body["name"])
+        for name in ("point", "normal"):
+            if len(body[name]) != dim:
+                raise CaseError(
+                    f"expected {dim} coordinates (geometry.dim = {dim})",
+                    join(path, name),
+                    body[name],
+                )
+        for c, v in body["displacement"].items():
+            if c not in COMPONENTS[:dim]:
+                raise CaseError(
+                    "the z component needs geometry.dim = 3", join(path, f"displacement.{c}"), v
+                )
     chosen = out["loading"].get("loaded_set")
     if chosen is not None and chosen not in names:
         close = difflib.get_close_matches(chosen, names, n=1, cutoff=0.6)
-        hint = f"; did you mean {close[0]!r}?" if close else f"; supports are {', '.join(names)}"
+        hint = f"; did you mean {close[0]!r}?" if close else f"; the sets are {', '.join(names)}"
         raise CaseError(f"names no support{hint}", "loading.loaded_set", chosen)
 
 
@@ -872,6 +894,46 @@ _SUPPORT = Table(
         ),
     },
     rule=_support_rule,
+)
+
+
+def _rigid_rule(raw: dict, out: dict, key: str) -> None:
+    _check_set_name(out, key)
+    if not any(out["normal"]):
+        raise CaseError("must not be the zero vector", join(key, "normal"), out["normal"])
+
+
+_RIGID = Table(
+    {
+        "name": Key(
+            String(nonempty=True),
+            REQUIRED,
+            "",
+            "set name, unique among supports and rigid bodies; reactions are reported by it",
+            type_text="non-empty string, unique",
+        ),
+        "type": Key(String(("plane",)), "plane", "", "the body's shape: a flat platen"),
+        "point": Key(Point(), REQUIRED, "mm", "the centre of its contact surface"),
+        "normal": Key(Point(), REQUIRED, "-", "normal pointing from the platen into the body"),
+        "width": Key(POSITIVE, REQUIRED, "mm", "length (2D) or side (3D) of the platen"),
+        "displacement": Key(
+            Table(
+                {
+                    c: Key(
+                        Number(),
+                        ABSENT,
+                        "mm",
+                        f"{c} displacement at full load" + (" (3D only)" if c == "z" else ""),
+                    )
+                    for c in COMPONENTS
+                }
+            ),
+            {},
+            "mm",
+            "the platen's displacement at full load, by component; omitted ones are held",
+        ),
+    },
+    rule=_rigid_rule,
 )
 
 
@@ -1239,6 +1301,13 @@ SCHEMA = Table(
             REQUIRED,
             "",
             "prescribed displacements (Dirichlet sets)",
+        ),
+        "rigid_bodies": Key(
+            TableArray(_RIGID),
+            [],
+            "",
+            "rigid platens moved or held, touching the body through the contact law of "
+            "Eqs. 9-10 (docs/model.md, section 14)",
         ),
         "forces": Key(
             TableArray(_FORCE),
