@@ -647,7 +647,7 @@ def make_equilibrium(
 
 @dataclass(frozen=True)
 class OpeningControl:
-    """An opening ``n . (u_b - u_a)`` between two particles, used as control variable.
+    """An opening ``dot(n, u_b - u_a)`` between two particles, used as control variable.
 
     Parameters
     ----------

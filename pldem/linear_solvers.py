@@ -11,16 +11,25 @@ calls (CHOLMOD's symbolic analysis, an AMG hierarchy) and count their work in
 
 Names
 -----
-``cholmod``  CHOLMOD supernodal Cholesky (scikit-sparse), analysed once with a
-             fill-reducing ordering (``ordering="nesdis"``: nested dissection),
-             refactorised in place for every new tangent with the same pattern.
-``amg``      PyAMG smoothed aggregation with the rigid-body near-nullspace,
-             used as a preconditioner for conjugate gradients.
-``splu``     SciPy's SuperLU (works on indefinite matrices too).
-``auto``     ``cholmod`` when scikit-sparse imports, else ``splu`` below
-             ``amg_above`` unknowns and ``amg`` above (the fallback is logged).
-``petsc``    PETSc KSP (CG + GAMG with the rigid-body near-nullspace, or a MUMPS
-             Cholesky), see :mod:`pldem.petsc_solver`; needs petsc4py.
+``cholmod``
+    CHOLMOD supernodal Cholesky (scikit-sparse), analysed once with a
+    fill-reducing ordering (``ordering="nesdis"``: nested dissection),
+    refactorised in place for every new tangent with the same pattern.
+
+``amg``
+    PyAMG smoothed aggregation with the rigid-body near-nullspace,
+    used as a preconditioner for conjugate gradients.
+
+``splu``
+    SciPy's SuperLU (works on indefinite matrices too).
+
+``auto``
+    ``cholmod`` when scikit-sparse imports, else ``splu`` below
+    ``amg_above`` unknowns and ``amg`` above (the fallback is logged).
+
+``petsc``
+    PETSc KSP (CG + GAMG with the rigid-body near-nullspace, or a MUMPS
+    Cholesky), see :mod:`pldem.petsc_solver`; needs petsc4py.
 
 A tangent that is not positive definite makes ``cholmod`` raise
 :class:`NotPositiveDefiniteError` and ``amg`` raise :class:`LinearSolveError`

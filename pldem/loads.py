@@ -236,7 +236,7 @@ def traction_forces(
 # -- the path control past a limit point ----------------------------------------
 @dataclass(frozen=True)
 class LoadControl:
-    """The displacement ``w = f_p . u / P`` work-conjugate to the proportional forces.
+    """The displacement ``w = dot(f_p, u) / P`` work-conjugate to the proportional forces.
 
     Prescribing ``w`` (mm) makes the load factor an unknown, as the opening of
     :class:`~pldem.equilibrium.OpeningControl` does: force control turns into

@@ -5,15 +5,20 @@ Contract
 :func:`partition_particles` returns ``owner`` [n], the rank owning each
 particle, identical on every rank.  Methods:
 
-``ptscotch`` / ``parmetis``  PETSc ``MatPartitioning`` of the pair graph (every
-             pair, bonded or contact-only, is an edge: the tangent couples
-             them all, so the edge cut is the halo exchanged per iteration).
-             The graph is handed over distributed, each rank giving a
-             contiguous block of particle rows.
-``rcb``      Recursive coordinate bisection (the fallback without a graph
-             partitioner): split along the longest extent, counts
-             proportional to the number of parts on each side.
-``auto``     ``ptscotch`` if the PETSc build has it, else ``parmetis``, else ``rcb``.
+``ptscotch`` / ``parmetis``
+    PETSc ``MatPartitioning`` of the pair graph (every
+    pair, bonded or contact-only, is an edge: the tangent couples
+    them all, so the edge cut is the halo exchanged per iteration).
+    The graph is handed over distributed, each rank giving a
+    contiguous block of particle rows.
+
+``rcb``
+    Recursive coordinate bisection (the fallback without a graph
+    partitioner): split along the longest extent, counts
+    proportional to the number of parts on each side.
+
+``auto``
+    ``ptscotch`` if the PETSc build has it, else ``parmetis``, else ``rcb``.
 """
 
 from __future__ import annotations
