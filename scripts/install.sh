@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Install pldem and everything it needs on a fresh Debian 12 machine.
 #   bash scripts/install.sh          # system libraries + pldem[cholmod]
-#   bash scripts/install.sh --test   # ... plus the test tools (ParaView, xvfb, pytest, ...) and PETSc
+#   bash scripts/install.sh --test   # ... plus the test tools (ParaView, xvfb, pytest, Sphinx, ...) and PETSc
 #   bash scripts/install.sh --petsc  # ... plus PETSc/MPI (petsc-dev, petsc4py, mpi4py): pldem.parallel
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -56,7 +56,7 @@ if [ "$want_petsc" = 1 ]; then
 fi
 
 extras="cholmod"
-[ "$want_test" = 1 ] && extras="cholmod,test"
+[ "$want_test" = 1 ] && extras="cholmod,test,docs"  # docs: the Sphinx build is a test
 [ "$want_petsc" = 1 ] && extras="${extras},petsc"
 python3 -m pip install --upgrade-strategy only-if-needed -e ".[${extras}]"
 python3 -c "import pldem.linear_solvers as s; assert s.cholmod_available(), 'CHOLMOD did not install'"
