@@ -46,7 +46,7 @@ def test_every_public_module_has_an_api_page_in_the_index():
 
 
 def test_sphinx_builds_the_docs_without_warnings(tmp_path: Path):
-    if importlib.util.find_spec("sphinx") is None or importlib.util.find_spec("myst_parser") is None:
+    if any(importlib.util.find_spec(name) is None for name in ("sphinx", "myst_parser")):
         if os.environ.get("CI"):
             pytest.fail("sphinx/myst-parser missing: scripts/install.sh --test installs .[docs]")
         pytest.skip('sphinx or myst-parser not installed (pip install -e ".[docs]")')
