@@ -65,3 +65,18 @@ def test_sphinx_builds_the_docs_without_warnings(tmp_path: Path):
     assert "pldem sweep" in guide and "make_runner" in guide
     for name in public_modules():
         assert (out / "api" / f"{name}.html").is_file(), name
+
+
+def test_readme_links_resolve_and_it_keeps_the_set_up_commands():
+    """Every relative link of the two READMEs names a file; the README gives the commands."""
+    for readme in (ROOT / "README.md", ROOT / "benchmarks" / "README.md"):
+        text = readme.read_text(encoding="utf-8")
+        for link in re.findall(r"\]\(([^)#\s]+)", text):
+            if not link.startswith(("http://", "https://")):
+                assert (readme.parent / link).exists(), f"{readme.name}: {link}"
+    readme = (ROOT / "README.md").read_text(encoding="utf-8")
+    for command in ("bash scripts/run-paper-case.sh", "bash scripts/test.sh"):
+        assert f"\n    {command}\n" in readme, command  # as a code line of its own
+        assert (ROOT / command.split()[1]).is_file()
+    assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text(encoding="utf-8")
+    assert "benchmarks/README.md" in readme
