@@ -38,7 +38,7 @@ napoleon_use_keyword = False
 # the members each module defines (a name re-exported from another module is documented there)
 autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-module-all": True}
 autodoc_member_order = "bysource"
-autodoc_typehints = "description"
+autodoc_typehints = "signature"
 autosummary_generate = False
 
 myst_heading_anchors = 3

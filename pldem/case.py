@@ -535,7 +535,7 @@ def load_case(
     >>> case.material.E  # doctest: +SKIP
     30000.0
     >>> same = load_case(case.text)  # the effective case as TOML text  # doctest: +SKIP
-    >>> same.data == case.data  # doctest: +SKIP
+    >>> same.material == case.material  # doctest: +SKIP
     True
     """
     if isinstance(source, Mapping):
