@@ -38,7 +38,9 @@ napoleon_use_keyword = False
 # the members each module defines (a name re-exported from another module is documented there)
 autodoc_default_options = {"members": True, "show-inheritance": True, "ignore-module-all": True}
 autodoc_member_order = "bysource"
-autodoc_typehints = "signature"
+# the docstrings give each type in words ("ndarray, shape [n, dim]"); the annotations
+# (NDArray[np.float64] spelt out) would repeat them, longer
+autodoc_typehints = "none"
 autosummary_generate = False
 
 myst_heading_anchors = 3
