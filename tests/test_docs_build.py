@@ -80,3 +80,21 @@ def test_readme_links_resolve_and_it_keeps_the_set_up_commands():
         assert (ROOT / command.split()[1]).is_file()
     assert "bash scripts/test.sh" in (ROOT / ".ci" / "run").read_text(encoding="utf-8")
     assert "benchmarks/README.md" in readme
+
+
+def test_readme_python_example_names_the_api_the_guide_runs():
+    """The README's Python block (the paper's case, too long to run here) compiles and uses
+    names that exist; docs/guide.md runs the same calls on a small case."""
+    from _doc_examples import blocks
+
+    from pldem.case import Setup
+
+    readme = [b for b in blocks((ROOT / "README.md").read_text()) if b.language == "python"]
+    assert readme
+    guide = (DOCS / "guide.md").read_text(encoding="utf-8")
+    for block in readme:
+        compile(block.text, "README.md", "exec")
+        for name in re.findall(r"\bpldem\.(\w+)", block.text):
+            assert hasattr(pldem, name), name
+            assert f"pldem.{name}(" in guide, name
+        assert "make_runner()" in block.text and hasattr(Setup, "make_runner")
