@@ -45,6 +45,7 @@ def test_every_public_module_has_an_api_page_in_the_index():
         assert f".. automodule:: {name}\n" in (DOCS / "api" / f"{name}.rst").read_text()
 
 
+@pytest.mark.slow  # still run in CI
 def test_sphinx_builds_the_docs_without_warnings(tmp_path: Path):
     if any(importlib.util.find_spec(name) is None for name in ("sphinx", "myst_parser")):
         if os.environ.get("CI"):

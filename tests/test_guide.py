@@ -8,11 +8,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from _doc_examples import ROOT, blocks, run_page
 
 GUIDE = ROOT / "docs" / "guide.md"
 
 
+@pytest.mark.slow  # still run in CI
 def test_guide_examples_run_and_print_what_the_guide_shows(tmp_path: Path):
     done = run_page(GUIDE, tmp_path)
     languages = {b.language for b in done}
