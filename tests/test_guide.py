@@ -24,6 +24,9 @@ def test_guide_examples_run_and_print_what_the_guide_shows(tmp_path: Path):
 
 
 def test_every_guide_block_is_run_or_says_why_not():
+    # the guide says: every example after the install commands is run
+    skipped = [b for b in blocks(GUIDE.read_text(encoding="utf-8")) if b.marker == "not run"]
+    assert len(skipped) == 1 and "scripts/run-paper-case.sh" in skipped[0].text
     for block in blocks(GUIDE.read_text(encoding="utf-8")):
         where = f"guide.md:{block.line}"
         assert block.language in {"python", "console"} or block.marker, where
