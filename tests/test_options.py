@@ -221,7 +221,7 @@ def test_case_format_tables_are_generated_from_the_schema():
     text = DOC.read_text()
     assert render_doc(text) == text, "run: python -m pldem.case_schema --write docs/case-format.md"
     for section in SCHEMA.keys:  # every section has its generated table
-        brackets = ("[[", "]]") if section in ("supports", "forces") else ("[", "]")
+        brackets = ("[[", "]]") if section in ("supports", "forces", "rigid_bodies") else ("[", "]")
         marker = f"<!-- generated from pldem.case_schema: {brackets[0]}{section}{brackets[1]} -->"
         assert text.count(marker) == 1
         assert markdown_table(section) in text
