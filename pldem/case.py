@@ -118,6 +118,14 @@ from .particles import (
     lattice_offsets,
     refit_radii,
 )
+from .shapes import (
+    CURVED,
+    Primitive,
+    anchored_lower,
+    inside_union,
+    segments_leave_union,
+    union_bounds,
+)
 
 __all__ = [
     "Case",
@@ -238,8 +246,9 @@ class Notch:
 class Geometry:
     """``[geometry]``: the body's bounding box ``lower``..``upper`` (mm) and its edits.
 
-    The body is the box itself (``outline`` and ``mesh_path`` empty), the 2D
-    polygon with holes ``outline`` (rings, even-odd rule), or the mesh in the
+    The body is the box itself (``outline``, ``bodies`` and ``mesh_path`` empty), the
+    union of the shape primitives ``bodies`` (``lower``/``upper`` their bounding box),
+    the 2D polygon with holes ``outline`` (rings, even-odd rule), or the mesh in the
     file ``mesh_path`` (``mesh_mode`` ``"fill"`` or ``"cells"``).  The mesh is
     read when the case is built, so a mesh body's ``lower``/``upper`` (and
     ``size``) are empty here; ``Setup.bounds`` holds them.
@@ -254,6 +263,7 @@ class Geometry:
     outline: tuple[tuple[tuple[float, ...], ...], ...] = ()
     mesh_path: str | None = None
     mesh_mode: str = "fill"
+    bodies: tuple[Primitive, ...] = ()
 
     @property
     def size(self) -> tuple[float, ...]:
@@ -753,7 +763,10 @@ def _sections(data: dict, text: str, source: str) -> Case:
     outline = tuple(tuple(_point(v) for v in r["vertices"]) for r in g.get("outline", []))
     lower: tuple[float, ...] = ()
     upper: tuple[float, ...] = ()
-    if outline:
+    bodies = tuple(_primitive(b) for b in g.get("bodies", []))
+    if bodies:
+        lower, upper = union_bounds(bodies)
+    elif outline:
         pts = np.concatenate([np.asarray(r) for r in outline])
         lower, upper = tuple(map(float, pts.min(axis=0))), tuple(map(float, pts.max(axis=0)))
     elif "lower" in g:
@@ -762,7 +775,8 @@ def _sections(data: dict, text: str, source: str) -> Case:
         lower = _point(g["origin"])
         upper = (lower[0] + g["width"], lower[1] + g["height"])
     if mesh_path is None:
-        _check_size("the outline" if outline else "the rectangle", lower, upper, g)
+        what = "the bodies" if bodies else "the outline" if outline else "the rectangle"
+        _check_size(what, lower, upper, g)
         _check_coordinates(lower, upper, g)
     geometry = Geometry(
         lower,
@@ -784,6 +798,7 @@ def _sections(data: dict, text: str, source: str) -> Case:
         outline=outline,
         mesh_path=str(mesh_path) if mesh_path is not None else None,
         mesh_mode=g.get("mesh_mode", "fill"),
+        bodies=bodies,
     )
     if mesh_path is None:
         _check_features_near(geometry)
@@ -828,6 +843,7 @@ def _sections(data: dict, text: str, source: str) -> Case:
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
     forces = _forces(data, dim)
+    _check_named_regions(bodies, supports, forces)
     if all(s.max_value == 0.0 for s in supports) and not forces:
         raise CaseError(
             "no support prescribes a non-zero displacement and no force is given, so nothing "
@@ -899,6 +915,61 @@ def _sections(data: dict, text: str, source: str) -> Case:
     )
 
 
+def _primitive(body: dict) -> Primitive:
+    """The :class:`~pldem.shapes.Primitive` of a validated ``[[geometry.bodies]]`` table."""
+    shape = body["shape"]
+    if shape in ("disc", "sphere"):
+        return Primitive(shape, _point(body["center"]), (), float(body["radius"]))
+    if shape == "box":
+        return Primitive(shape, _point(body["lower"]), _point(body["upper"]))
+    if "start" in body:
+        return Primitive(shape, _point(body["start"]), _point(body["end"]), float(body["radius"]))
+    centre = np.asarray(body["center"], dtype=float)
+    axis = np.asarray(body["axis"], dtype=float)
+    half = 0.5 * float(body["length"]) * axis / np.linalg.norm(axis)
+    return Primitive(
+        shape, _point(list(centre - half)), _point(list(centre + half)), float(body["radius"])
+    )
+
+
+def _check_named_regions(
+    bodies: tuple[Primitive, ...], supports: list[Support], forces: tuple[Force, ...]
+) -> None:
+    """Refuse a face/edge/corner name on a curved body where the name's faces are not flat.
+
+    A name selects the outermost lattice layer on its side of the particle cloud: on
+    a disc or sphere that is the few particles at a pole.  A cylinder whose axis is a
+    coordinate axis has flat end faces, whose names stay usable.
+    """
+    curved = [b for b in bodies if b.shape in CURVED]
+    if not curved:
+        return
+    flat = set(range(3))
+    for b in curved:
+        axis = np.asarray(b.b, dtype=float) - np.asarray(b.a, dtype=float) if b.b else None
+        along = {
+            d
+            for d in range(3)
+            if axis is not None
+            and np.allclose(np.delete(axis, d), 0.0, atol=1e-12 * np.abs(axis).max())
+        }
+        flat &= along
+    named = [(f"supports[{k}].region", s.region) for k, s in enumerate(supports)]
+    named += [(f"forces[{k}].region", f.region) for k, f in enumerate(forces)]
+    for key, region in named:
+        if not isinstance(region, str) or region == "all":
+            continue
+        parts = region.split("_")
+        axes = {d for d, pair in enumerate(FACE_NAMES) if pair[0] in parts or pair[1] in parts}
+        if not axes <= flat:
+            raise CaseError(
+                "a named region is the outermost lattice layer, a few particles on a curved "
+                "body (disc, sphere, cylinder side): give a box such as { ymin = ... }",
+                key,
+                region,
+            )
+
+
 def _forces(data: dict, dim: int) -> tuple[Force, ...]:
     """The typed ``[[forces]]`` tables of validated ``data``."""
     out = []
@@ -950,6 +1021,11 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
         assert ps.spacing is not None  # resolved when the case was parsed
         sites = SiteLayout(ps.arrangement, ps.spacing, t, ps.seed or 0, ps.disorder)
         try:
+            if g.bodies:
+                period = _lattice_period(ps.arrangement, ps.spacing, g.dim)
+                box = sites.box(anchored_lower(g.lower, g.bodies[0].anchor, period), g.upper)
+                inside = inside_union(g.bodies, box.positions, ON_BOUNDARY * ps.spacing)
+                return refit_radii(box.subset(inside))
             if g.outline:
                 return fill_polygon(list(g.outline), sites)
             if ps.irregular:
@@ -987,6 +1063,16 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
         return fill_mesh(mesh, sites)
     except ValueError as exc:
         raise CaseError(str(exc), "geometry.mesh", g.mesh_path) from None
+
+
+def _lattice_period(arrangement: str, spacing: float, dim: int) -> tuple[float, ...]:
+    """How far (mm) along each axis the lattice of ``arrangement`` repeats itself."""
+    base = base_lattice(arrangement, dim)
+    if base == "triangular":
+        return (spacing, spacing * math.sqrt(3.0))  # two staggered rows
+    if base == "fcc":
+        return (spacing * math.sqrt(2.0),) * 3  # the cubic cell
+    return (spacing,) * dim
 
 
 def _body_bounds(g: Geometry, mesh: MeshBody | None) -> tuple[tuple[float, ...], tuple[float, ...]]:
@@ -1111,6 +1197,8 @@ def build_body(case: Case, mesh: MeshBody | None = None) -> tuple[Particles, Pai
     if mesh is not None or g.outline:
         region = mesh_region(mesh) if mesh is not None else ring_region(list(g.outline))
         mark(bonds_leaving(region, x, pairs.i, pairs.j, spacing), CutCause.BOUNDARY)
+    if len(g.bodies) > 1:  # a single primitive is convex: no bond between its sites leaves it
+        mark(segments_leave_union(g.bodies, p, q, tol), CutCause.BOUNDARY)
     bonded = cut_by == CutCause.NONE
     if not bonded.any():
         raise CaseError("the body has no bond", "potential.horizon", pot.horizon)

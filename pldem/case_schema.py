@@ -48,6 +48,7 @@ from .loading import FractureOptions, SteppingOptions
 from .loads import SCALINGS
 from .options import Options, option
 from .overrides import toml_value
+from .shapes import SHAPES
 from .specs import (
     ABSENT,
     REQUIRED,
@@ -300,12 +301,15 @@ def _geometry_rule(raw: dict, out: dict, key: str) -> None:
             ("rectangle", sized or boxed),
             ("outline", bool(raw.get("outline"))),
             ("mesh", "mesh" in raw),
+            ("bodies", "bodies" in raw),
         )
         if given
     ]
     if not sources:
         raise CaseError(
-            "give the rectangle as width/height or as lower/upper (or an outline or a mesh)", key
+            "give the rectangle as width/height or as lower/upper (or an outline, a mesh or "
+            "[[geometry.bodies]])",
+            key,
         )
     if len(sources) > 1:
         raise CaseError(f"give one body, not {' and '.join(sources)}", key)
@@ -315,12 +319,21 @@ def _geometry_rule(raw: dict, out: dict, key: str) -> None:
         raise CaseError("a 3D box is given as lower/upper", join(key, "width"), raw["width"])
     if "outline" in raw and dim == 3:
         raise CaseError(
-            "an outline is a 2D polygon; a 3D body is a box or a mesh", join(key, "outline")
+            "an outline is a 2D polygon; a 3D body is a box, a mesh or [[geometry.bodies]]",
+            join(key, "outline"),
         )
     if "mesh_mode" in raw and "mesh" not in raw:
         raise CaseError(
             "'mesh_mode' only goes with a mesh", join(key, "mesh_mode"), raw["mesh_mode"]
         )
+    for k, body in enumerate(out.get("bodies", [])):
+        if body["shape"] not in SHAPES[dim]:
+            raise CaseError(
+                f"is not a {dim}D shape (geometry.dim = {dim}); choose one of "
+                + ", ".join(SHAPES[dim]),
+                join(key, f"bodies[{k}].shape"),
+                body["shape"],
+            )
     _check_dims(out, key, dim)
     if boxed:
         lo, up = out["lower"], out["upper"]
@@ -376,6 +389,10 @@ def _check_dims(out: dict, key: str, dim: int) -> None:
                 polygon_plane(crack["vertices"])
             except ValueError as exc:
                 raise CaseError(str(exc), join(path, "vertices"), crack["vertices"]) from None
+    for k, body in enumerate(out.get("bodies", [])):
+        points(join(key, f"bodies[{k}]"), body, ("center", "lower", "upper", "start", "end"))
+        if "axis" in body:
+            point(join(key, f"bodies[{k}].axis"), body["axis"])
     for k, hole in enumerate(out["holes"]):
         point(join(key, f"holes[{k}].center"), hole["center"])
     for k, notch in enumerate(out["notches"]):
@@ -410,6 +427,54 @@ def _pair_or_vertices(
                     f"required key is missing ({name} and {other} go together)", join(key, name)
                 )
     return given
+
+
+BODY_KEYS = {
+    "disc": ("center", "radius"),
+    "sphere": ("center", "radius"),
+    "box": ("lower", "upper"),
+    "cylinder": ("radius", "start", "end", "center", "axis", "length"),
+}
+"""The keys each ``[[geometry.bodies]]`` shape takes."""
+
+
+def _body_rule(raw: dict, out: dict, key: str) -> None:
+    """A primitive's keys: those of its shape, all given (a cylinder: end points or centre)."""
+    shape = out["shape"]
+    for name in raw:
+        if name != "shape" and name not in BODY_KEYS[shape]:
+            raise CaseError(
+                f"is not a key of a {shape} (it takes {', '.join(BODY_KEYS[shape])})",
+                join(key, name),
+                raw[name],
+            )
+    if shape == "cylinder":
+        ends = "start" in raw or "end" in raw
+        middle = [n for n in ("center", "axis", "length") if n in raw]
+        if ends and middle:
+            raise CaseError(
+                "give the axis as start/end or as center/axis/length, not both",
+                join(key, middle[0]),
+                raw[middle[0]],
+            )
+        needed = ("radius", "center", "axis", "length") if middle else ("radius", "start", "end")
+    else:
+        needed = BODY_KEYS[shape]
+    for name in needed:
+        if name not in raw:
+            raise CaseError(
+                f"required key is missing (a {shape} needs {', '.join(needed)})", join(key, name)
+            )
+    if shape == "box":
+        lo, up = out["lower"], out["upper"]
+        if len(lo) != len(up) or not all(u > v for u, v in zip(up, lo)):
+            raise CaseError("must exceed lower in every coordinate", join(key, "upper"), up)
+    if "axis" in out and not any(c != 0.0 for c in out["axis"]):
+        raise CaseError("must not be the zero vector", join(key, "axis"), out["axis"])
+    if "start" in out and out["start"] == out["end"]:
+        raise CaseError(
+            "must differ from start (the axis has no length)", join(key, "end"), out["end"]
+        )
 
 
 def _crack_rule(raw: dict, out: dict, key: str) -> None:
@@ -728,6 +793,72 @@ _NOTCH = Table(
     rule=_notch_rule,
 )
 
+_BODY = Table(
+    {
+        "shape": Key(
+            String(("disc", "box", "sphere", "cylinder")),
+            REQUIRED,
+            "",
+            "the primitive: 2D `disc` or `box`; 3D `sphere`, `cylinder` or `box`",
+        ),
+        "center": Key(
+            Point(),
+            ABSENT,
+            "mm",
+            "centre of a disc/sphere (or a cylinder's mid-point)",
+            default_text="disc, sphere",
+        ),
+        "radius": Key(
+            POSITIVE,
+            ABSENT,
+            "mm",
+            "radius of a disc, sphere or cylinder",
+            default_text="disc, sphere, cylinder",
+        ),
+        "lower": Key(Point(), ABSENT, "mm", "lower corner of a box", default_text="box"),
+        "upper": Key(
+            Point(),
+            ABSENT,
+            "mm",
+            "upper corner of a box (exceeds lower in every coordinate)",
+            default_text="box",
+        ),
+        "start": Key(
+            Point(),
+            ABSENT,
+            "mm",
+            "one end of a cylinder's axis (centre of an end face)",
+            type_text="`[x, y, z]`",
+            default_text="cylinder, with end",
+        ),
+        "end": Key(
+            Point(),
+            ABSENT,
+            "mm",
+            "the other end of a cylinder's axis",
+            type_text="`[x, y, z]`",
+            default_text="cylinder, with start",
+        ),
+        "axis": Key(
+            NumberList(Number()),
+            ABSENT,
+            "-",
+            "direction of a cylinder's axis (normalised), with center and length "
+            "instead of start/end",
+            type_text="`[x, y, z]`, not zero",
+            default_text="cylinder, or start/end",
+        ),
+        "length": Key(
+            POSITIVE,
+            ABSENT,
+            "mm",
+            "length of a cylinder along its axis",
+            default_text="with center/axis",
+        ),
+    },
+    rule=_body_rule,
+)
+
 _GEOMETRY = Table(
     {
         "dim": Key(
@@ -797,6 +928,13 @@ _GEOMETRY = Table(
             "fill",
             "",
             "fill the meshed body with the lattice, or put one particle per mesh cell",
+        ),
+        "bodies": Key(
+            TableArray(_BODY, min_items=1),
+            ABSENT,
+            "",
+            "body as the union of shape primitives `[[geometry.bodies]]` (discs and boxes in "
+            "2D; spheres, cylinders and boxes in 3D), filled with the particles",
         ),
         "cracks": Key(
             TableArray(_CRACK),
@@ -1230,7 +1368,8 @@ SCHEMA = Table(
             _GEOMETRY,
             REQUIRED,
             "",
-            "the body (rectangle/box, outline or mesh) with cracks, holes and notches",
+            "the body (rectangle/box, outline, mesh or shape primitives) with cracks, holes and "
+            "notches",
         ),
         "potential": Key(Potential.table(), {}, "", "the pair potential"),
         "supports": Key(
