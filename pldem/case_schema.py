@@ -355,7 +355,7 @@ def _check_dims(out: dict, key: str, dim: int) -> None:
                 f"expected a point of {dim} coordinates (geometry.dim = {dim})", path, value
             )
 
-    def points(path: str, item: dict, names: tuple[str, str]) -> None:
+    def points(path: str, item: dict, names: tuple[str, ...]) -> None:
         """The points ``names`` and ``vertices`` that ``item`` gives."""
         for name in names:
             if name in item:
@@ -457,7 +457,9 @@ def _body_rule(raw: dict, out: dict, key: str) -> None:
                 join(key, middle[0]),
                 raw[middle[0]],
             )
-        needed = ("radius", "center", "axis", "length") if middle else ("radius", "start", "end")
+        needed: tuple[str, ...] = (
+            ("radius", "center", "axis", "length") if middle else ("radius", "start", "end")
+        )
     else:
         needed = BODY_KEYS[shape]
     for name in needed:

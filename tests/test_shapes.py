@@ -300,24 +300,27 @@ def test_small_diametral_load_is_finite_and_symmetric():
 SHIPPED = Path(__file__).parent.parent / "cases" / "disc_diametral.toml"
 
 
-def test_shipped_disc_meets_the_brazilian_centre_stress_coarse():
-    """cases/disc_diametral.toml at spacing 2 mm: at the centre, sigma_xx = 2P / (pi D t).
+def test_shipped_disc_meets_the_brazilian_centre_stress():
+    """cases/disc_diametral.toml: the centre stresses against the elastic disc solution.
 
-    And sigma_yy = -3 x that (Hondros with the 6 mm caps: 0.98 and -2.98; measured
-    0.98 and -3.08; at the shipped 1 mm spacing 0.95 and -3.02).
+    Loads spread over arcs of half-angle alpha (the caps' 6 mm width, sin alpha = 3 / 25)
+    give sigma_xx = (sin 2a / a - 1) and sigma_yy = -(sin 2a / a + 1) times 2P / (pi D t)
+    at the centre (Hondros; 1 and -3 for point loads).  Measured: 0.955 and -3.02.
     """
     from pldem.stress import particle_stress
 
-    setup = build_setup(load_case(SHIPPED, {"particles.spacing": 2.0}))
+    setup = build_setup(load_case(SHIPPED))
     runner = setup.make_runner()
     history = runner.run(keep_states=True)
     assert not runner.stopped_reason
     force = abs(history[-1].reactions["top"][1])
-    reference = 2.0 * force / (math.pi * 50.0 * 1.0)
+    unit = 2.0 * force / (math.pi * 50.0 * 1.0)
+    alpha = math.asin(3.0 / 25.0)
+    xx, yy = math.sin(2 * alpha) / alpha - 1.0, -(math.sin(2 * alpha) / alpha + 1.0)
     sigma = particle_stress(setup.model, runner.states[-1].response)
     centre = np.linalg.norm(setup.model.particles.positions, axis=1) < 2.5
-    assert 0.93 < sigma[centre, 0, 0].mean() / reference < 1.02
-    assert -3.15 < sigma[centre, 1, 1].mean() / reference < -2.9
+    assert sigma[centre, 0, 0].mean() / unit == pytest.approx(xx, abs=0.04)
+    assert sigma[centre, 1, 1].mean() / unit == pytest.approx(yy, abs=0.06)
 
 
 def test_shipped_disc_diametral_case_runs_coarse(tmp_path):
