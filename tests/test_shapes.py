@@ -338,3 +338,37 @@ def test_shipped_disc_diametral_case_runs_coarse(tmp_path):
     # 5e-5 mm is deep in the linear range: the reaction grows with the load factor
     factor = np.asarray(h["load_factor"])[1:]
     np.testing.assert_allclose(load[1:] / factor, load[-1], rtol=5e-3)
+
+
+def test_info_names_the_primitives(capsys):
+    from pldem.cli import info
+
+    assert info.main([str(SHIPPED)]) == 0
+    out = capsys.readouterr().out
+    assert "50 x 50 mm bounding box of disc" in out
+    # the lattice laid from the centre: the integer points (i, j) with i^2 + j^2 <= 25^2
+    k = np.arange(-25, 26)
+    gauss = int(np.count_nonzero(k[:, None] ** 2 + k[None, :] ** 2 <= 625))
+    assert gauss == 1961 and f"{gauss} (square, spacing 1)" in out
+
+
+def test_irregular_set_fills_a_sphere_with_a_planar_crack():
+    """A seeded Poisson-disc set fills a sphere; a 3D crack polygon cuts what it crosses."""
+    from pldem.geometry import segments_cross_polygon
+
+    crack = [[-2.0, -2.0, 0.25], [2.0, -2.0, 0.25], [2.0, 2.0, 0.25], [-2.0, 2.0, 0.25]]
+    text = (
+        HEAD.format(arrangement="poisson_disc", spacing=1.0, dim=3).replace(
+            "[geometry]", "seed = 3\n[geometry]"
+        )
+        + '[[geometry.bodies]]\nshape = "sphere"\ncenter = [0.0, 0.0, 0.0]\nradius = 4.0\n'
+        + f"[[geometry.cracks]]\nvertices = {crack}\n"
+        + SUPPORTS_3D.replace("-100.0", "-3.0").replace("100.0", "3.0")
+    )
+    particles, pairs = body(text)
+    x = particles.positions
+    assert np.linalg.norm(x, axis=1).max() <= 4.0 + 1e-6
+    assert particles.count > 0.5 * 4.0 / 3.0 * math.pi * 4.0**3  # a Poisson-disc set is sparser
+    crosses = segments_cross_polygon(x[pairs.i], x[pairs.j], np.array(crack))
+    assert crosses.any()
+    np.testing.assert_array_equal(pairs.cut_by == CutCause.CRACK, crosses)

@@ -93,6 +93,8 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     shape = (
         "mesh" if g.mesh_path else "outline" if g.outline else "rectangle" if g.dim == 2 else "box"
     )
+    if g.bodies:  # the union's bounding box, then what it is made of
+        shape = "bounding box of " + " + ".join(b.shape for b in g.bodies)
     lower, upper = setup.bounds  # a mesh body's are known once the mesh is read
     size = " x ".join(f"{u - lo:g}" for lo, u in zip(lower, upper))
     t.add_row("body", escape(f"{size} {case.data['units']['length']} {shape}"))
@@ -119,7 +121,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     t.add_row("  contact-only", f"{pairs.count - bonded}")
     boundary = "mesh surface" if g.mesh_path else "outline" if g.outline else "boundary"
     for cause, count in pairs.contact_only_by_cause().items():
-        if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline) and count == 0:
+        if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline or g.bodies) and count == 0:
             continue  # a rectangle/box has no boundary that could cut a bond
         what = boundary if cause is CutCause.BOUNDARY else cause.name.lower()
         t.add_row(f"    {what}", f"{count}")
