@@ -19,6 +19,7 @@ from scipy.spatial import cKDTree
 from pldem.bonds import CutCause
 from pldem.case import build_body, build_setup, load_case
 from pldem.geometry import segments_cross
+from pldem.shapes import Primitive, inside_union, segments_leave_union, union_bounds
 
 HEAD = """
 [material]
@@ -372,3 +373,37 @@ def test_irregular_set_fills_a_sphere_with_a_planar_crack():
     crosses = segments_cross_polygon(x[pairs.i], x[pairs.j], np.array(crack))
     assert crosses.any()
     np.testing.assert_array_equal(pairs.cut_by == CutCause.CRACK, crosses)
+
+
+@pytest.mark.parametrize(
+    "bodies",
+    [
+        (Primitive("disc", (0.0, 0.0), (), 3.0), Primitive("disc", (4.0, 1.0), (), 2.5)),
+        (Primitive("disc", (0.0, 0.0), (), 3.0), Primitive("box", (1.0, -1.0), (7.0, 1.0))),
+        (
+            Primitive("cylinder", (0.0, 0.0, 0.0), (6.0, 2.0, 1.0), 1.5),
+            Primitive("sphere", (6.0, 2.0, 1.0), (), 2.5),
+            Primitive("box", (-2.0, -2.0, -2.0), (0.5, 2.0, 2.0)),
+        ),
+    ],
+    ids=["two_discs", "disc_and_box", "cylinder_sphere_box"],
+)
+def test_union_cuts_a_segment_iff_a_point_of_it_lies_outside(bodies):
+    """segments_leave_union against samples along random segments between inside points."""
+    rng = np.random.default_rng(7)
+    lower, upper = (np.asarray(b) for b in union_bounds(bodies))
+    pts = rng.uniform(lower, upper, size=(6000, len(lower)))
+    pts = pts[inside_union(bodies, pts, 0.0)]
+    p, q = pts[: len(pts) // 2], pts[len(pts) // 2 : 2 * (len(pts) // 2)]
+    cut = segments_leave_union(bodies, p, q, 1e-9)
+    t = np.linspace(0.0, 1.0, 2001)
+    outside = np.zeros(len(p), dtype=bool)
+    for tk in t:  # 2001 vectorised inside tests
+        outside |= ~inside_union(bodies, p + tk * (q - p), 1e-9)
+    assert 0.02 < cut.mean() < 0.98  # both kinds are represented
+    # a sampled exit is a real one; an exit between samples (narrower than 1/2000 of the
+    # segment, at the seam of two primitives) shows in 1e5 samples of that segment
+    assert not np.any(outside & ~cut)
+    for k in np.flatnonzero(cut & ~outside):
+        fine = np.linspace(0.0, 1.0, 100001)[:, None]
+        assert not inside_union(bodies, p[k] + fine * (q[k] - p[k]), 1e-9).all()
