@@ -122,6 +122,7 @@ from .shapes import (
     CURVED,
     Primitive,
     anchored_lower,
+    bonds_leaving_with_bodies,
     inside_union,
     segments_leave_union,
     union_bounds,
@@ -764,14 +765,17 @@ def _sections(data: dict, text: str, source: str) -> Case:
     lower: tuple[float, ...] = ()
     upper: tuple[float, ...] = ()
     bodies = tuple(_primitive(b) for b in g.get("bodies", []))
-    if bodies:
-        lower, upper = union_bounds(bodies)
-    elif outline:
+    if outline:
         pts = np.concatenate([np.asarray(r) for r in outline])
         lower, upper = tuple(map(float, pts.min(axis=0))), tuple(map(float, pts.max(axis=0)))
+    if bodies:  # (with an outline too: the union's box)
+        lower, upper = union_bounds(bodies)
+        if outline:
+            lower = tuple(min(a, float(b)) for a, b in zip(lower, pts.min(axis=0)))
+            upper = tuple(max(a, float(b)) for a, b in zip(upper, pts.max(axis=0)))
     elif "lower" in g:
         lower, upper = _point(g["lower"]), _point(g["upper"])
-    elif mesh_path is None:
+    elif mesh_path is None and not outline:
         lower = _point(g["origin"])
         upper = (lower[0] + g["width"], lower[1] + g["height"])
     if mesh_path is None:
@@ -1025,6 +1029,8 @@ def _body_particles(case: Case, mesh: MeshBody | None) -> Particles:
                 period = _lattice_period(ps.arrangement, ps.spacing, g.dim)
                 box = sites.box(anchored_lower(g.lower, g.bodies[0].anchor, period), g.upper)
                 inside = inside_union(g.bodies, box.positions, ON_BOUNDARY * ps.spacing)
+                if g.outline:
+                    inside |= in_body(ring_region(list(g.outline)), box.positions, ps.spacing)
                 return refit_radii(box.subset(inside))
             if g.outline:
                 return fill_polygon(list(g.outline), sites)
@@ -1194,10 +1200,14 @@ def build_body(case: Case, mesh: MeshBody | None = None) -> tuple[Particles, Pai
     for notch in g.notches:
         mark(_notch_cuts(notch, x, pairs.i, pairs.j, spacing), CutCause.NOTCH)
     # re-entrant corners and slits of an outline or mesh must not be bridged by bonds
-    if mesh is not None or g.outline:
+    if g.outline and g.bodies:
+        region = ring_region(list(g.outline))
+        cut = bonds_leaving_with_bodies(region, g.bodies, x, pairs.i, pairs.j, spacing)
+        mark(cut, CutCause.BOUNDARY)
+    elif mesh is not None or g.outline:
         region = mesh_region(mesh) if mesh is not None else ring_region(list(g.outline))
         mark(bonds_leaving(region, x, pairs.i, pairs.j, spacing), CutCause.BOUNDARY)
-    if len(g.bodies) > 1:  # a single primitive is convex: no bond between its sites leaves it
+    elif len(g.bodies) > 1:  # a single primitive is convex: no bond between its sites leaves it
         mark(segments_leave_union(g.bodies, p, q, tol), CutCause.BOUNDARY)
     bonded = cut_by == CutCause.NONE
     if not bonded.any():

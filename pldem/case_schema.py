@@ -305,6 +305,8 @@ def _geometry_rule(raw: dict, out: dict, key: str) -> None:
         )
         if given
     ]
+    if "outline" in sources and "bodies" in sources:
+        sources.remove("bodies")  # a 2D body may be an outline and primitives together
     if not sources:
         raise CaseError(
             "give the rectangle as width/height or as lower/upper (or an outline, a mesh or "
@@ -936,7 +938,8 @@ _GEOMETRY = Table(
             ABSENT,
             "",
             "body as the union of shape primitives `[[geometry.bodies]]` (discs and boxes in "
-            "2D; spheres, cylinders and boxes in 3D), filled with the particles",
+            "2D; spheres, cylinders and boxes in 3D), filled with the particles; in 2D also "
+            "with `outline`, the union of both",
         ),
         "cracks": Key(
             TableArray(_CRACK),

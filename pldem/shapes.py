@@ -15,6 +15,9 @@ Contract
   by ``tol`` cover ``[0, 1]``.  A single primitive never cuts a bond between
   two of its own sites (convexity); a union of several can (a re-entrant corner
   of two boxes, the waist between two discs).
+* With a 2D outline too, the body is the union of the outline and the primitives
+  (:func:`bonds_leaving_with_bodies`): the stretches of a bond outside every
+  primitive must stay in the outline, by the rule of :mod:`pldem.boundary`.
 
 Everything is vectorised over points ``[n, dim]`` or segments ``[m, dim]``; the
 only loops run over the few primitives of a body.
@@ -27,6 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from .boundary import ON_BOUNDARY, Region, bonds_leaving, in_body, on_boundary
 
 Array = NDArray[np.float64]
 Mask = NDArray[np.bool_]
@@ -210,3 +215,109 @@ def segments_leave_union(bodies: tuple[Primitive, ...], p: Array, q: Array, tol:
             extends = (lo <= reach + eps) & (hi > reach)
             reach = np.where(extends, hi, reach)
     return reach < 1.0 - eps
+
+
+def uncovered(
+    bodies: tuple[Primitive, ...], p: Array, q: Array, tol: float
+) -> tuple[NDArray[np.int64], Array, Array]:
+    """The stretches of segments ``p[k] -> q[k]`` ([m, dim]) outside every grown primitive.
+
+    Returns ``(segment [g], t_start [g], t_end [g])``: stretch ``g`` of segment
+    ``segment[g]`` runs over ``t in [t_start, t_end]`` of ``p + t (q - p)``.
+    """
+    m = p.shape[0]
+    lo = np.empty((m, len(bodies)))
+    hi = np.empty((m, len(bodies)))
+    for c, body in enumerate(bodies):  # a few primitives
+        lo[:, c], hi[:, c] = body.clip(p, q, tol)
+    lo, hi = np.clip(lo, 0.0, 1.0), np.clip(hi, 0.0, 1.0)
+    empty = lo >= hi
+    lo[empty], hi[empty] = 2.0, 2.0  # sorted last, past the segment
+    order = np.argsort(lo, axis=1)
+    lo, hi = np.take_along_axis(lo, order, 1), np.take_along_axis(hi, order, 1)
+    rows, starts, ends = [], [], []
+    reach = np.zeros(m)
+    for c in range(len(bodies) + 1):  # sweep the intervals in order of their start
+        last = c == len(bodies)
+        start = np.ones(m) if last else lo[:, c]
+        gap = (start > reach) & (start <= 1.0)  # (an empty interval starts at 2)
+        rows.append(np.flatnonzero(gap))
+        starts.append(reach[gap])
+        ends.append(start[gap])
+        if not last:
+            reach = np.maximum(reach, np.where(start <= 1.0, hi[:, c], reach))
+    return np.concatenate(rows), np.concatenate(starts), np.concatenate(ends)
+
+
+def bonds_leaving_with_bodies(
+    region: Region,
+    bodies: tuple[Primitive, ...],
+    x: Array,
+    i: NDArray[np.int64],
+    j: NDArray[np.int64],
+    spacing: float,
+) -> Mask:
+    """Bonds ``x[i] -> x[j]`` that leave the union of a 2D outline ``region`` and ``bodies``.
+
+    A bond between two particles of the outline that stays in it
+    (:func:`pldem.boundary.bonds_leaving`) stays.  Of the others, the stretches outside
+    every primitive grown by ``tol`` (:func:`uncovered`) are split where they cross the
+    outline's edges, and the bond is cut when the midpoint of a piece longer than
+    ``2 tol`` lies outside the outline, farther than ``tol`` from it.
+    """
+    tol = ON_BOUNDARY * spacing
+    in_outline = in_body(region, x, spacing)
+    both = in_outline[i] & in_outline[j]
+    leave = np.zeros(i.shape[0], dtype=bool)
+    k = np.flatnonzero(both)
+    leave[k] = bonds_leaving(region, x, i[k], j[k], spacing)
+    k = np.flatnonzero(leave | ~both)
+    leave[k] = False
+    if k.size == 0:
+        return leave
+    p, q = x[i[k]], x[j[k]]
+    rows, start, end = uncovered(bodies, p, q, tol)
+    d = q[rows] - p[rows]
+    long = (end - start) * np.linalg.norm(d, axis=1) > 2.0 * tol
+    rows, start, end, d = rows[long], start[long], end[long], d[long]
+    a = p[rows] + start[:, None] * d
+    b = p[rows] + end[:, None] * d
+    out_of = _stretches_outside(region, a, b, spacing)
+    leave[k[rows[out_of]]] = True
+    return leave
+
+
+MAX_CROSSINGS = 8
+"""Outline edges a stretch of a bond is split at (bonds are a few spacings long)."""
+
+
+def _stretches_outside(region: Region, a: Array, b: Array, spacing: float) -> Mask:
+    """Whether the segments ``a -> b`` ([g, 2]) have a point outside the 2D ``region``.
+
+    "Outside": farther than ``ON_BOUNDARY * spacing`` from the region and not in it.
+    """
+    tol = ON_BOUNDARY * spacing
+    e0, e1 = region.elements[:, 0], region.elements[:, 1]
+    out = np.zeros(a.shape[0], dtype=bool)
+    chunk = max(1, 4_000_000 // max(e0.shape[0], 1))
+    for lo in range(0, a.shape[0], chunk):  # chunks bound the [g, e] temporaries
+        p, d = a[lo : lo + chunk], b[lo : lo + chunk] - a[lo : lo + chunk]
+        e = e1 - e0
+        denom = d[:, None, 0] * e[None, :, 1] - d[:, None, 1] * e[None, :, 0]
+        ap = e0[None, :, :] - p[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ap[..., 0] * e[None, :, 1] - ap[..., 1] * e[None, :, 0]) / denom
+            u = (ap[..., 0] * d[:, None, 1] - ap[..., 1] * d[:, None, 0]) / denom
+        hit = (np.abs(denom) > 0.0) & (t > 0.0) & (t < 1.0) & (u >= 0.0) & (u <= 1.0)
+        t = np.sort(np.where(hit, t, np.inf), axis=1)[:, :MAX_CROSSINGS]
+        cuts = np.concatenate([np.zeros((p.shape[0], 1)), t, np.ones((p.shape[0], 1))], axis=1)
+        cuts = np.minimum(cuts, 1.0)
+        mid_t = 0.5 * (cuts[:, 1:] + cuts[:, :-1])  # [g, pieces]
+        piece = (cuts[:, 1:] - cuts[:, :-1]) * np.linalg.norm(d, axis=1)[:, None] > 2.0 * tol
+        g, c = np.nonzero(piece)
+        mid = p[g] + mid_t[g, c][:, None] * d[g]
+        outside = ~region.inside(mid)
+        if outside.any():
+            outside[outside] = ~on_boundary(region, mid[outside], spacing)
+        out[lo + g[outside]] = True
+    return out

@@ -407,3 +407,48 @@ def test_union_cuts_a_segment_iff_a_point_of_it_lies_outside(bodies):
     for k in np.flatnonzero(cut & ~outside):
         fine = np.linspace(0.0, 1.0, 100001)[:, None]
         assert not inside_union(bodies, p[k] + fine * (q[k] - p[k]), 1e-9).all()
+
+
+def test_outline_and_box_primitive_together_are_the_l_shaped_outline():
+    """An outline and a primitive combine: a 6 x 12 outline and a 12 x 6 box are the L."""
+    head = HEAD.format(arrangement="square", spacing=1.0, dim=2)
+    sup = SUPPORTS_2D.format(ylow=0.0, yhigh=12.0)
+    mixed = head + (
+        "[[geometry.outline]]\nvertices = [[0.0, 0.0], [6.0, 0.0], [6.0, 12.0], [0.0, 12.0]]\n"
+        '[[geometry.bodies]]\nshape = "box"\nlower = [0.0, 0.0]\nupper = [12.0, 6.0]\n'
+    )
+    outline = head + (
+        "[[geometry.outline]]\nvertices = [[0.0, 0.0], [12.0, 0.0], [12.0, 6.0], [6.0, 6.0], "
+        "[6.0, 12.0], [0.0, 12.0]]\n"
+    )
+    a, pa = body(mixed + sup)
+    b, pb = body(outline + sup)
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(pa.bonded, pb.bonded)
+    assert (~pa.bonded).sum() > 0  # the bonds across the re-entrant corner
+
+
+def test_disc_on_an_outline_cuts_only_what_leaves_both():
+    """A square outline with a disc bulging out of its right side (a knob): bonds that leave
+    both the square and the disc are cut, and only those (dense samples along each)."""
+    from pldem.boundary import in_body, ring_region
+
+    head = HEAD.format(arrangement="triangular", spacing=1.0, dim=2)
+    square = [[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]]
+    text = head + (
+        f"[[geometry.outline]]\nvertices = {square}\n"
+        '[[geometry.bodies]]\nshape = "disc"\ncenter = [11.0, 5.0]\nradius = 3.0\n'
+    )
+    particles, pairs = body(text + SUPPORTS_2D.format(ylow=0.0, yhigh=10.0))
+    x = particles.positions
+    assert x[:, 0].max() > 13.5  # the knob's particles are there
+    disc = (Primitive("disc", (11.0, 5.0), (), 3.0),)
+    region = ring_region([square])
+    tol = 1e-6
+    outside = np.zeros(pairs.count, dtype=bool)
+    for t in np.linspace(0.0, 1.0, 401):
+        pts = x[pairs.i] + t * (x[pairs.j] - x[pairs.i])
+        outside |= ~(in_body(region, pts, 1.0) | inside_union(disc, pts, tol))
+    cut = pairs.cut_by == CutCause.BOUNDARY
+    assert outside.sum() > 5
+    np.testing.assert_array_equal(cut, outside)

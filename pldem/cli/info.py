@@ -94,7 +94,8 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         "mesh" if g.mesh_path else "outline" if g.outline else "rectangle" if g.dim == 2 else "box"
     )
     if g.bodies:  # the union's bounding box, then what it is made of
-        shape = "bounding box of " + " + ".join(b.shape for b in g.bodies)
+        pieces = ["outline"] * bool(g.outline) + [b.shape for b in g.bodies]
+        shape = "bounding box of " + " + ".join(pieces)
     lower, upper = setup.bounds  # a mesh body's are known once the mesh is read
     size = " x ".join(f"{u - lo:g}" for lo, u in zip(lower, upper))
     t.add_row("body", escape(f"{size} {case.data['units']['length']} {shape}"))
