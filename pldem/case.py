@@ -67,6 +67,7 @@ from .case_schema import (
     validate,
 )
 from .constraints import DirichletSet
+from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, plan_run
 from .equilibrium import NewtonOptions, OpeningControl
 from .files import MAX_CASE_BYTES, UnusableFileError, check_regular, read_text
 from .geometry import (
@@ -82,7 +83,7 @@ from .geometry import (
 )
 from .homogenisation import calibrate_irregular
 from .linear_solvers import make_linear_solver, rigid_body_modes
-from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions
+from .loading import FractureOptions, LoadHistoryRunner, SteppingOptions, loaded_set
 from .loads import (
     ExternalLoads,
     LoadControl,
@@ -118,6 +119,7 @@ from .particles import (
     lattice_offsets,
     refit_radii,
 )
+from .rigid import RigidPlane, attach_planes
 from .shapes import (
     CURVED,
     Primitive,
@@ -286,6 +288,8 @@ class Support:
     region: str | tuple[float, ...]
     components: tuple[int, ...]
     values: tuple[float, ...]
+    rigid: RigidPlane | None = None
+    """A ``[[rigid_bodies]]`` platen: its wall particles, not ``region``, are the set."""
 
     @property
     def max_value(self) -> float:
@@ -367,6 +371,8 @@ class Case:
     title : str
     material, particles, geometry, potential, supports, loading, fracture, solver, output
         Typed sections.
+    dynamics : DynamicRunOptions or None
+        The ``[dynamics]`` section: the case runs explicitly in time.
     overrides : tuple of (str, value)
         The overrides applied to the source (``pldem run --set``), in order;
         ``text`` is then the effective case.
@@ -387,6 +393,7 @@ class Case:
     output: OutputOptions
     overrides: tuple[Override, ...] = ()
     forces: tuple[Force, ...] = ()
+    dynamics: DynamicRunOptions | None = None
 
 
 @dataclass(frozen=True)
@@ -416,6 +423,9 @@ class Setup:
     bounds : (tuple, tuple)
         Bounding box ``(lower, upper)`` of the body as given (mm): the
         rectangle/box, the outline's or the mesh's.
+    dynamics : DynamicRun or None
+        An explicit run (``[dynamics]``): then ``load_factors`` holds the step numbers of
+        its records and ``output.every`` counts steps.
     """
 
     model: Model
@@ -430,13 +440,29 @@ class Setup:
     loaded_component: int = 0
     control: OpeningControl | LoadControl | None = None
     bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
+    dynamics: DynamicRun | None = None
 
     def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
         """The :class:`~pldem.loading.LoadHistoryRunner` of this setup.
 
         ``load_factors`` replaces the targets (e.g. the first few); ``overrides``
-        go to the runner (``equilibrium``, ``state``, ``removals``, ...).
+        go to the runner (``equilibrium``, ``state``, ``removals``, ...).  With
+        ``dynamics``, a :class:`~pldem.dynamic_run.DynamicRunner` (serial only;
+        ``equilibrium`` then only says where the run is).
         """
+        if self.dynamics is not None:
+            eq = overrides.get("equilibrium")
+            if eq is not None and eq.share.distributed:
+                raise ValueError("a [dynamics] run is serial only; run it without mpirun")
+            return DynamicRunner(
+                self.model,
+                self.dynamics,
+                load_factors,
+                fracture=self.fracture,
+                state=overrides.get("state"),
+                removals=overrides.get("removals"),
+                loaded=self.loaded_set,
+            )
         kwargs: dict[str, Any] = dict(
             linear_solver=self.linear_solver,
             newton=self.newton,
@@ -546,7 +572,7 @@ def load_case(
     >>> case.material.E  # doctest: +SKIP
     30000.0
     >>> same = load_case(case.text)  # the effective case as TOML text  # doctest: +SKIP
-    >>> same.data == case.data  # doctest: +SKIP
+    >>> same.material == case.material  # doctest: +SKIP
     True
     """
     if isinstance(source, Mapping):
@@ -844,6 +870,13 @@ def _sections(data: dict, text: str, source: str) -> Case:
         supports.append(
             Support(s["name"], region, tuple(c for c, _ in comps), tuple(v for _, v in comps))
         )
+    for b in data["rigid_bodies"]:
+        moved = tuple(float(b["displacement"].get(c, 0.0)) for c in COMPONENTS[:dim])
+        norm = math.sqrt(sum(v * v for v in b["normal"]))
+        plane = RigidPlane(
+            b["name"], tuple(b["point"]), tuple(v / norm for v in b["normal"]), b["width"], moved
+        )
+        supports.append(Support(b["name"], "rigid plane", tuple(range(dim)), moved, plane))
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
     forces = _forces(data, dim)
@@ -916,6 +949,11 @@ def _sections(data: dict, text: str, source: str) -> Case:
         solver=Solver(linear_spec, NewtonOptions.from_data(sv["newton"], "solver.newton")),
         output=OutputOptions.from_data(data["output"], "output"),
         forces=forces,
+        dynamics=(
+            DynamicRunOptions.from_data(data["dynamics"], "dynamics")
+            if "dynamics" in data
+            else None
+        ),
     )
 
 
@@ -1282,6 +1320,8 @@ def _constraints(case: Case, particles: Particles) -> tuple[DirichletSet, ...]:
     sets = []
     names = [f"{a}{e}" for a in COMPONENTS[: particles.dim] for e in ("min", "max")]
     for k, s in enumerate(case.supports):
+        if s.rigid is not None:  # its wall particles: pldem.rigid.attach_planes
+            continue
         idx = _region_indices(particles, s.region, particles.spacing)
         if idx.size == 0:
             value: Any = s.region if isinstance(s.region, str) else dict(zip(names, s.region))
@@ -1429,6 +1469,12 @@ def _build_setup(case: Case) -> Setup:
     _check_rigid_modes(constraints, particles)
     _, loaded_name, axis = _loaded(case)
     loads = _loads(case, particles)
+    planes = tuple(s.rigid for s in case.supports if s.rigid is not None)
+    if planes:  # the wall particles follow the body's, whose indices the sets above keep
+        particles, pairs, walls = _core(
+            "rigid_bodies", attach_planes, particles, pairs, planes, case.potential.horizon
+        )
+        constraints = constraints + walls
     if loads is not None and all(s.max_value == 0.0 for s in case.supports):
         axis = _force_axis(case)  # load control: the forces set the loading axis
     _check_lattice_stable(case, spacing)
@@ -1498,6 +1544,19 @@ def _build_setup(case: Case) -> Setup:
             LoadControl() if lo.control.type == "load" else _opening_control(lo.control, particles)
         )
         targets = targets * lo.control.opening  # the steps are fractions of the final opening
+    output, dynamics = case.output, None
+    if case.dynamics is not None:
+        if control is not None:
+            raise CaseError(
+                "a [dynamics] run follows the load factor in time; remove loading.control",
+                "loading.control.type",
+                lo.control.type if lo.control is not None else "",
+            )
+        value = loaded_set(model, loaded_name)[2] if model.constraints else 0.0
+        dynamics = plan_run(model, case.dynamics, value)
+        targets = dynamics.record_steps
+        # a VTU every `output.every` records: the session counts steps
+        output = replace(output, every=output.every * dynamics.record_every)
     return Setup(
         model=model,
         calibration=cal,
@@ -1506,11 +1565,12 @@ def _build_setup(case: Case) -> Setup:
         newton=case.solver.newton,
         fracture=case.fracture,
         stepping=lo.stepping,
-        output=case.output,
+        output=output,
         loaded_set=loaded_name,
         loaded_component=axis,
         control=control,
         bounds=_body_bounds(g, mesh),
+        dynamics=dynamics,
     )
 
 
