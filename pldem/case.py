@@ -996,7 +996,7 @@ def _check_named_regions(
             and np.allclose(np.delete(axis, d), 0.0, atol=1e-12 * np.abs(axis).max())
         }
         flat &= along
-    named = [(f"supports[{k}].region", s.region) for k, s in enumerate(supports)]
+    named = [(f"supports[{k}].region", s.region) for k, s in enumerate(supports) if not s.rigid]
     named += [(f"forces[{k}].region", f.region) for k, f in enumerate(forces)]
     for key, region in named:
         if not isinstance(region, str) or region == "all":

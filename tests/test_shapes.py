@@ -452,3 +452,28 @@ def test_disc_on_an_outline_cuts_only_what_leaves_both():
     cut = pairs.cut_by == CutCause.BOUNDARY
     assert outside.sum() > 5
     np.testing.assert_array_equal(cut, outside)
+
+
+def test_disc_between_rigid_platens_is_squeezed_symmetrically():
+    """[[rigid_bodies]] platens on a disc primitive: equal and opposite platen reactions."""
+    radius = 6.0
+    text = (
+        HEAD.format(arrangement="square", spacing=1.0, dim=2)
+        + f'[[geometry.bodies]]\nshape = "disc"\ncenter = [0.0, 0.0]\nradius = {radius}\n'
+        + '[[supports]]\nname = "axis"\nregion = { xmin = -0.1, xmax = 0.1 }\nfixed = ["x"]\n'
+        + '[[supports]]\nname = "centre"\nregion = { xmin = -0.1, xmax = 0.1, ymin = -0.1, '
+        + 'ymax = 0.1 }\nfixed = ["y"]\n'
+        + '[[rigid_bodies]]\nname = "upper"\npoint = [0.0, 6.5]\nnormal = [0.0, -1.0]\n'
+        + "width = 4.0\ndisplacement = { y = -0.002 }\n"
+        + '[[rigid_bodies]]\nname = "lower"\npoint = [0.0, -6.5]\nnormal = [0.0, 1.0]\n'
+        + "width = 4.0\ndisplacement = { y = 0.002 }\n"
+        + "[loading]\nsteps = 2\n[fracture]\nenabled = false\n"
+    )
+    setup = build_setup(load_case(text))
+    runner = setup.make_runner()
+    history = runner.run(keep_states=True)
+    assert not runner.stopped_reason
+    upper = np.asarray(history[-1].reactions["upper"])
+    lower = np.asarray(history[-1].reactions["lower"])
+    assert upper[1] < 0.0 < lower[1]  # both platens push on the disc
+    np.testing.assert_allclose(lower, -upper, rtol=1e-6, atol=1e-9 * abs(upper[1]))
