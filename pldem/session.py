@@ -80,7 +80,7 @@ from .output import (
     vtu_name,
     write_vtu,
 )
-from .overrides import Override, apply_overrides, override_text, parse_overrides
+from .overrides import parse_overrides
 from .progress import RunProgress
 from .share import SERIAL, Comm
 from .state import State
@@ -144,15 +144,11 @@ def _same_effective(case: Case, saved_text: str) -> bool:
         return False
 
 
-def _check_resumed_overrides(saved: Path, text: str, overrides: Sequence[Override]) -> None:
-    """Refuse overrides that would change the case of the run being resumed (no CASE given)."""
-    document = tomllib.loads(text)
-    for key, value in overrides:
-        if apply_overrides(document, [(key, value)]) != document:
-            raise RunError(
-                f"{override_text([(key, value)])} differs from {saved}; "
-                "resume uses the case it started with"
-            )
+def _same_document(a: str, b: str) -> bool:
+    try:
+        return tomllib.loads(a) == tomllib.loads(b)
+    except tomllib.TOMLDecodeError:
+        return False
 
 
 def _make_directory(outdir: Path) -> bool:
@@ -239,7 +235,12 @@ def _undo_fresh(outdir: Path) -> None:
 
 
 def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) -> tuple:
-    """(setup, case, checkpoint, notes) of a resume from the locked ``outdir``."""
+    """(setup, case, checkpoint, notes) of a resume from the locked ``outdir``.
+
+    A case (``CASE`` or ``--set``) that differs from the saved one only in its load
+    history past the checkpoint extends the run (:mod:`pldem.extension`): the saved
+    ``case.toml`` is then replaced by the extended case.
+    """
     from .case import build_setup, parse_case
 
     saved = outdir / "case.toml"
@@ -250,30 +251,75 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
             raise RunError(f"nothing to resume: {saved} not found") from None
         raise RunError(f"cannot resume: {saved} {exc.reason}") from None
     overrides = parse_overrides(getattr(args, "set", None))
+    new_case = None
     if args.case is not None and case.text != text and not _same_effective(case, text):
-        with_sets = f" with {override_text(overrides)}" if overrides else ""
-        raise RunError(
-            f"{args.case}{with_sets} differs from {saved}; resume uses the case it started with"
-        )
+        new_case = case
     if args.case is None and overrides:
-        _check_resumed_overrides(saved, text, overrides)
+        new_case = parse_case(text, str(saved), overrides)
+    if new_case is not None and _same_document(new_case.text, text):
+        new_case = None  # comments aside, or overrides that repeat the saved values
+    extended = None
+    if new_case is not None:
+        extended = _extension_keys(text, new_case, saved)
     case = parse_case(text, str(saved))
     setup = build_setup(case)
     notes: tuple[str, ...] = ()
     try:
         ck, fallback = load_latest_checkpoint(outdir / "checkpoint.npz")
         check_matches(ck, setup.model, setup.load_factors, run_options(setup))
+        if new_case is not None:
+            from .extension import extend_checkpoint
+
+            new_setup = build_setup(new_case)
+            options = run_options(new_setup)
+            if options != run_options(setup):
+                raise RunError(
+                    f"{_key_list(extended)}: changes the solver, fracture or stepping settings; "
+                    "resume uses the case it started with"
+                )
+            ck = extend_checkpoint(ck, setup, new_setup, new_case.data, options, extended or ())
+            check_matches(ck, new_setup.model, new_setup.load_factors, options)
+            old_end = setup.load_factors[-1] if setup.load_factors.size else 0.0
+            notes = (
+                f"extended the load history ({_key_list(extended)}): {setup.load_factors.size} "
+                f"targets to {new_setup.load_factors.size}, continuing from step {ck.state.step} "
+                f"(load factor {ck.state.load_factor:.6g}, {old_end:.6g} of the saved case)",
+            )
+            case, setup = new_case, new_setup
     except CheckpointError as exc:
         raise RunError(str(exc)) from None
     if fallback:
-        notes = (
+        notes += (
             f"{fallback}; resuming from the previous checkpoint "
             f"{previous_path(outdir / 'checkpoint.npz').name} (step {ck.state.step})",
         )
     if writes and not has_manifest(outdir):  # an output of an older pldem: mark it as pldem's
         with contextlib.suppress(OSError):
             write_manifest(outdir, __version__)
+    if writes and new_case is not None:  # the output's case.toml is the case its files follow
+        try:
+            atomic_write(saved, case.text)
+        except OSError as exc:
+            raise RunError(f"cannot write {saved}: {exc.strerror or exc}") from None
     return setup, case, ck, notes
+
+
+def _key_list(keys: Sequence[str] | None) -> str:
+    return ", ".join(keys or ()) or "the load history"
+
+
+def _extension_keys(text: str, new_case, saved: Path) -> list[str]:
+    """The keys ``new_case`` changes in the saved case; refuses those an extension may not."""
+    from .extension import changed_keys, refused_key
+
+    keys = changed_keys(tomllib.loads(text), tomllib.loads(new_case.text))
+    bad = refused_key(keys)
+    if bad is not None:
+        raise RunError(
+            f"{bad} differs from {saved}; a resumed run may change only its load history "
+            "(loading.steps, loading.load_factors, supports[i].displacement) and output.*"
+        )
+    return keys
 
 
 def _prepare(args: argparse.Namespace, writes: bool) -> Job:

@@ -197,7 +197,8 @@ def test_resume_checks_the_overrides(tmp_path, capsys):
     ):
         assert _run([*args, "-o", str(out), "--resume"]) == 2, args
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "differs from" in err[0], err
+        # loading.steps=7 is no extension of the 6 steps (tests/test_workflow.py)
+        assert len(err) == 1 and ("differs from" in err[0] or "does not pass" in err[0]), err
     # the same overrides (with the case, or alone) continue the run
     assert _run([str(case), "-o", str(out), "--resume", "--set", "material.E=30000"]) == 0
     reference = tmp_path / "reference"
