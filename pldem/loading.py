@@ -290,6 +290,9 @@ class LoadHistoryRunner:
         )
         self.load_magnitude = loads.magnitude() if loads is not None else 0.0
         self.switched: tuple[float, str] | None = None
+        # called as on_round(rounds, broken, state) after each bond-removal round of a step
+        # (the progress display; every process calls it at the same point)
+        self.on_round: Callable[[int, int, State], None] | None = None
         self.separated = False  # a removal cut the loaded particles free of the supports
         """(load factor, reason) where force control gave way to :class:`LoadControl`."""
         # converged (load factor, u) since the last bond removal, for the extrapolated guess
@@ -753,6 +756,8 @@ class LoadHistoryRunner:
             broken += removed
             rounds += 1
             state, hold = new, self.progress(new)
+            if self.on_round is not None:
+                self.on_round(rounds, broken, state)
 
     def _locate_event(self, start: State, rep: NewtonReport, diag: StepDiagnostics) -> NewtonReport:
         """Shorten a converged increment so the most stretched bond ends just past ``s_d``.

@@ -2,20 +2,67 @@
 
 Contract
 --------
-:class:`RunProgress` shows a rich progress bar (targets reached, step, load
-factor, Newton iterations and residual of the last solve, broken bonds,
-elapsed and remaining time) when stderr is a terminal, plain status lines
-every ``plain_every`` steps (or ``plain_seconds``) otherwise, and nothing when
-``quiet``.  It is fed by the run loop: :meth:`solve` after every Newton solve
-(so a step with hundreds of bond-removal rounds still shows life),
-:meth:`step` after every converged step.
+:class:`RunProgress` shows a rich progress bar when stderr is a terminal, plain
+status lines every ``plain_every`` steps (or ``plain_seconds``) otherwise, and
+nothing when ``quiet``.  It is fed by the run loop: :meth:`solve` after every
+Newton solve and :meth:`round` after every bond-removal round (so a step with
+hundreds of rounds still shows life: the rounds and bonds broken so far in the
+step and the reaction after the last round), :meth:`step` after every converged
+step.
+
+The bar's fields, most important first (:data:`FIELDS`): step, targets
+reached, reaction ``F``, the current step's rounds and bonds broken so far
+(``round 12 +40``), all broken bonds, the bar itself, remaining time, load
+factor, Newton iterations, residual, peak reaction so far, elapsed time.  Each field has a
+fixed width; those that do not fit the console's width (``COLUMNS``) are left
+out from the least important, so a narrow terminal shows fewer fields, each one
+whole.  A plain line carries the step, reaction, rounds and bonds of the step,
+and the peak so far with its step (``peak 60.2 N at step 23``).
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from typing import Any, TextIO
+
+from .output import peak_index
+
+FIELDS: tuple[tuple[str, str, int], ...] = (
+    ("step", "step {task.fields[step]}", 9),
+    ("targets", "", 10),
+    ("reaction", "F={task.fields[reaction]}", 13),
+    ("rounds", "round {task.fields[rounds]} +{task.fields[now]}", 14),
+    ("broken", "broken={task.fields[broken]}", 12),
+    ("bar", "", 13),
+    ("remaining", "", 8),
+    ("lf", "λ={task.fields[lf]:.3g}", 11),
+    ("it", "it={task.fields[it]}", 7),
+    ("res", "res={task.fields[res]}", 12),
+    ("peak", "peak={task.fields[peak]}", 16),
+    ("elapsed", "", 8),
+)
+"""The bar's fields, most important first: (name, rich format, width in characters
+including the separating space)."""
+
+
+def fitting_fields(width: int) -> list[str]:
+    """Names of the :data:`FIELDS` that fit ``width`` characters, in display order."""
+    kept: set[str] = set()
+    used = 0
+    for name, _, w in FIELDS:
+        if used + w > width:
+            break
+        kept.add(name)
+        used += w
+    order = ("step", "bar", "targets", "lf", "it", "res", "reaction", "peak", "broken",
+             "rounds", "elapsed", "remaining")  # fmt: skip
+    return [name for name in order if name in kept]
+
+
+def _force(value: float) -> str:
+    return f"{value:.4g} N"
 
 
 class RunProgress:
@@ -57,7 +104,22 @@ class RunProgress:
         self._bar: Any = None  # a rich Progress while shown
         self._task: Any = None
         self._last_line = time.perf_counter()
-        self._fields = {"step": 0, "lf": 0.0, "it": 0, "res": "-", "broken": 0}
+        self._fields: dict[str, Any] = {
+            "step": 0,
+            "lf": 0.0,
+            "it": 0,
+            "res": "-",
+            "broken": 0,
+            "rounds": 0,
+            "now": 0,
+            "reaction": "-",
+            "peak": "-",
+        }
+        self._broken_before = 0  # broken bonds at the start of the current step
+        self.peak = 0.0
+        self.peak_step = 0
+        self._steps: list[int] = []
+        self._reactions: list[float] = []
 
     # -- lifecycle --------------------------------------------------------------
     def __enter__(self) -> RunProgress:
@@ -72,19 +134,19 @@ class RunProgress:
                 TimeRemainingColumn,
             )
 
-            self._bar = Progress(
-                TextColumn("step {task.fields[step]}"),
-                BarColumn(bar_width=12),
-                MofNCompleteColumn(),
-                TextColumn("λ={task.fields[lf]:.3g}"),
-                TextColumn("it={task.fields[it]}"),
-                TextColumn("res={task.fields[res]}"),
-                TextColumn("broken={task.fields[broken]}"),
-                TimeElapsedColumn(),
-                TimeRemainingColumn(),
-                console=Console(file=self.stream),
-                transient=False,
-            )
+            console = Console(file=self.stream)
+            formats = {name: fmt for name, fmt, _ in FIELDS}
+            made: dict[str, Callable[[], Any]] = {
+                "bar": lambda: BarColumn(bar_width=12),
+                "targets": MofNCompleteColumn,
+                "elapsed": TimeElapsedColumn,
+                "remaining": TimeRemainingColumn,
+            }
+            columns = [
+                made[name]() if name in made else TextColumn(formats[name])
+                for name in fitting_fields(console.width)
+            ]
+            self._bar = Progress(*columns, console=console, transient=False)
             self._bar.start()
             self._task = self._bar.add_task(
                 "run", total=self.total, completed=self.done, **self._fields
@@ -107,6 +169,23 @@ class RunProgress:
         self._fields["res"] = "-" if residual is None else f"{residual:.1e}"
         self._refresh()
 
+    def seen(self, step: int, reaction: float) -> None:
+        """Count the reaction (N) of ``step`` in the peak (also the rows of a resumed run)."""
+        self._steps.append(step)
+        self._reactions.append(reaction)
+        k = peak_index(self._reactions)
+        self.peak, self.peak_step = self._reactions[k], self._steps[k]
+
+    def round(self, rounds: int, broken: int, reaction: float) -> None:
+        """After a bond-removal round: the step's rounds and bonds so far, the reaction (N)."""
+        self._fields.update(
+            rounds=rounds,
+            now=broken,
+            broken=self._broken_before + broken,
+            reaction=_force(reaction),
+        )
+        self._refresh()
+
     def step(
         self,
         step: int,
@@ -115,10 +194,27 @@ class RunProgress:
         iterations: int,
         broken: int,
         reaction: float,
+        rounds: int = 0,
+        broken_now: int = 0,
     ) -> None:
-        """After a converged step (``done`` targets reached so far)."""
+        """After a converged step (``done`` targets reached so far).
+
+        ``broken`` is the total of broken bonds, ``reaction`` (N) the step's;
+        ``rounds`` and ``broken_now`` the step's bond-removal rounds and bonds.
+        """
         self.done = done
-        self._fields.update(step=step, lf=load_factor, it=iterations, broken=broken)
+        self.seen(step, reaction)
+        self._fields.update(
+            step=step,
+            lf=load_factor,
+            it=iterations,
+            broken=broken,
+            rounds=rounds,
+            now=broken_now,
+            reaction=_force(reaction),
+            peak=_force(self.peak),
+        )
+        self._broken_before = broken
         if self.rich:
             self._refresh()
             return
@@ -129,7 +225,8 @@ class RunProgress:
             self._last_line = now
             self.message(
                 f"step {step} ({done}/{self.total}) load factor {load_factor:.6g} "
-                f"reaction {reaction:.6g} N newton {iterations} broken {broken}"
+                f"reaction {reaction:.6g} N newton {iterations} rounds {rounds} "
+                f"broken {broken} (+{broken_now}); peak {self.peak:.6g} N at step {self.peak_step}"
             )
 
     def message(self, text: str) -> None:

@@ -72,6 +72,7 @@ from .output import (
     columns_text,
     history_columns,
     history_text,
+    peak_index,
     peak_load,
     plot_force_displacement,
     pvd_text,
@@ -715,6 +716,11 @@ class RunSession:
         )
         if ck is not None:
             runner.restore(ck.solver)  # the factor and load path the uninterrupted run had
+
+        def on_round(rounds: int, broken: int, state: State) -> None:
+            progress.round(rounds, broken, runner.load(state)[1])
+
+        runner.on_round = on_round
         return runner
 
     def start(self) -> None:
@@ -819,6 +825,8 @@ class RunSession:
                 for note in self.job.notes:
                     log.warning("%s", note)
                 self.start()
+                for row in self.rows:  # the peak so far, of a resumed run too
+                    progress.seen(int(row["step"]), float(row["reaction"]))
                 self.flush(force=True)
             last = self.runner.state
             self._step_started = time.perf_counter()
@@ -848,6 +856,8 @@ class RunSession:
                         rec.newton_iterations,
                         rec.broken_bonds,
                         rec.reaction,
+                        rec.fracture_rounds,
+                        rec.broken_now,
                     )
                     if self.step_hook is not None:
                         self.step_hook(rec, st)
@@ -933,12 +943,18 @@ class RunSession:
         steps = int(self.rows[-1]["step"]) if self.rows else 0
         return (peak_load(F), F[-1] if F else 0.0, broken, steps)
 
+    def peak_step(self) -> int:
+        """The step of the peak reaction (its first row of largest magnitude; 0 if none)."""
+        F = [float(r["reaction"]) for r in self.rows]
+        return int(self.rows[peak_index(F)]["step"]) if F else 0
+
     def summary_line(self) -> str:
         """The one line printed at the end of a finished run."""
         peak, final, broken, steps = self.stats()
         return (
             f"finished {steps} steps in {time.perf_counter() - self.t0:.1f} s: peak reaction "
-            f"{peak:.6g} N, final {final:.6g} N, {broken} broken bonds; output in {self.out}"
+            f"{peak:.6g} N at step {self.peak_step()}, final {final:.6g} N, {broken} broken bonds; "
+            f"output in {self.out}"
         )
 
     def log_summary(self, status: str) -> None:
