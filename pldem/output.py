@@ -573,54 +573,20 @@ def plot_force_displacement(
     title: str = "",
     reference: tuple[Array, Array] | None = None,
     reference_label: str = "measured",
+    units: Mapping[str, str] | None = None,
 ) -> None:
-    """Reaction (N) against displacement (mm) of the loaded set, as a PNG at ``path``.
+    """Reaction against displacement of the loaded set, as a PNG at ``path``.
 
-    With ``reference`` (displacement [k], load [k]: a measured curve) it is drawn
-    too, and the run is shown in the reference's sign convention (a beam pushed
-    down has negative displacements and reactions; measured curves are usually
-    positive), with both peaks and their ratio.  Uses matplotlib's object API
-    with the Agg canvas: no pyplot global state, no display needed.
+    The load is drawn positive in the loading direction (a beam pushed down plots in
+    the first quadrant), with a measured ``reference`` curve (displacement [k], load
+    [k]) if given, and the peaks; labels in the case's ``units``.  One run of
+    :func:`pldem.plotting.force_displacement_figure`, whose contract this follows.
     """
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+    from .plotting import RUN_LABEL, force_displacement_figure
 
-    d = np.asarray(history["displacement"], dtype=float)
-    F = np.asarray(history["reaction"], dtype=float)
-    fig = Figure(figsize=(6.0, 4.2), dpi=120)
-    FigureCanvasAgg(fig)
-    ax = fig.add_subplot()
-    ref_peak = None
-    if reference is not None:
-        rd, rF = (np.asarray(a, dtype=float) for a in reference)
-        kr = peak_index(rF)
-        ref_peak = rF[kr]
-        if F.size and np.sign(peak_load(F)) * np.sign(ref_peak) < 0:
-            d, F = -d, -F
-        ax.plot(rd, rF, "-", lw=2.0, color="0.35", label=reference_label)
-        ax.plot(rd[kr], ref_peak, "^", color="0.35", ms=7)
-        ax.annotate(
-            f"{reference_label} peak {ref_peak:.4g} N",
-            (rd[kr], ref_peak),
-            textcoords="offset points",
-            xytext=(8, -14),
-            color="0.35",
-        )
-    ax.plot(d, F, "-o", ms=2.5, lw=1.2, color="tab:blue", label="pldem")
-    if F.size:
-        k = peak_index(F)  # the peak load (docs/output.md): pushed beams have negative loads
-        ax.plot(d[k], F[k], "v", color="tab:red", ms=7)
-        ratio = f" ({F[k] / ref_peak:.3g} x {reference_label})" if ref_peak else ""
-        ax.annotate(
-            f"peak {F[k]:.4g} N{ratio}", (d[k], F[k]), textcoords="offset points", xytext=(8, 4)
-        )
-    if reference is not None:
-        ax.legend(loc="best")
-    ax.set_xlabel("displacement (mm)")
-    ax.set_ylabel("reaction (N)")
-    ax.set_title(title or "force-displacement")
-    ax.grid(True, alpha=0.3)
-    fig.tight_layout()
+    fig = force_displacement_figure(
+        [(RUN_LABEL, history)], title, reference, reference_label, units
+    )
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, format="png")
 

@@ -621,7 +621,8 @@ class RunSession:
         if not self.root:
             return
         cols = {k: np.array([float(r[k]) for r in self.rows]) for k in ("displacement", "reaction")}
-        plot_force_displacement(cols, self.out / "force_displacement.png", self.job.case.title)
+        png = self.out / "force_displacement.png"
+        plot_force_displacement(cols, png, self.job.case.title, units=self.case_units)
 
     # -- logging --------------------------------------------------------------
     def log_header(self) -> None:

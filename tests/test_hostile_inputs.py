@@ -202,7 +202,7 @@ def test_control_characters_in_the_title_are_not_copied_raw(tmp_path, monkeypatc
 
     real = output.plot_force_displacement
     monkeypatch.setattr(
-        session, "plot_force_displacement", lambda h, p, t="": titles.append(t) or real(h, p, t)
+        session, "plot_force_displacement", lambda h, p, t="", **kw: titles.append(t) or real(h, p, t, **kw)
     )
     out = tmp_path / "out"
     assert run_cli.main([str(case), "-o", str(out), "-q"]) == 0
@@ -288,7 +288,7 @@ def test_plot_of_a_torn_history_plots_the_complete_rows(tmp_path, monkeypatch, c
     monkeypatch.setattr(
         plot_cli,
         "plot_force_displacement",
-        lambda c, p, t="", r=None: plotted.append(c) or real(c, p, t, r),
+        lambda c, p, t="", r=None, **kw: plotted.append(c) or real(c, p, t, r, **kw),
     )
     png = tmp_path / "fd.png"
     capsys.readouterr()

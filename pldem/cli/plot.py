@@ -1,5 +1,9 @@
-"""``pldem plot DIR [-o PNG] [--reference CSV]``: force-displacement curve of an output directory.
+"""``pldem plot DIR [DIR ...] [-o PNG] [--reference CSV]``: force-displacement curves.
 
+The load is drawn positive in the loading direction (:mod:`pldem.plotting`).
+Several directories are overlaid on one set of axes with a legend (each run
+labelled by its directory); ``-o`` is then required (no run's own plot is
+overwritten).  Axis labels take the units of the first run's ``[units]``.
 Works on a finished or a running output (``history.csv`` is always a complete
 file, see :mod:`pldem.output`); rows of a file cut short (a partial copy) are
 skipped with a warning and the complete rows plotted.  ``--reference`` overlays
@@ -19,17 +23,22 @@ from pathlib import Path
 
 from ..files import UnusableFileError, check_regular
 from ..output import plot_force_displacement, read_csv_rows, read_reference_curve
+from ..plotting import plot_runs
 
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of ``pldem plot``."""
     p = argparse.ArgumentParser(
         prog="pldem plot",
-        description="Plot reaction against displacement from DIR/history.csv.",
+        description="Plot reaction against displacement from DIR/history.csv (the load "
+        "positive in the loading direction); several DIRs are overlaid with a legend.",
     )
-    p.add_argument("directory", metavar="DIR", help="output directory of `pldem run`")
+    p.add_argument("directories", nargs="+", metavar="DIR", help="output directory of `pldem run`")
     p.add_argument(
-        "-o", "--output", metavar="PNG", help="image to write (default DIR/force_displacement.png)"
+        "-o",
+        "--output",
+        metavar="PNG",
+        help="image to write (default DIR/force_displacement.png; required with several DIRs)",
     )
     p.add_argument(
         "--reference",
@@ -39,27 +48,41 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _title(directory: Path) -> str:
-    """The case title from ``DIR/case.toml`` when it parses, else the directory name."""
+def _case_data(directory: Path) -> dict:
+    """``DIR/case.toml`` as a document, or ``{}`` when it cannot be read."""
     from .._toml import tomllib
-    from ..case_schema import printable
     from ..files import read_text
 
     try:
         data = tomllib.loads(read_text(directory / "case.toml"))
-        title = data.get("case", {}).get("title", "")
+    except (OSError, ValueError):
+        return {}
+    return data if isinstance(data, dict) else {}
+
+
+def _title(directory: Path) -> str:
+    """The case title from ``DIR/case.toml`` when it parses, else the directory name."""
+    from ..case_schema import printable
+
+    try:
+        title = _case_data(directory).get("case", {}).get("title", "")
         return printable(title if isinstance(title, str) else "") or printable(directory.name)
-    except (OSError, ValueError, AttributeError):
+    except AttributeError:
         return printable(directory.name)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``pldem plot``; returns the exit code."""
-    try:
-        args = build_parser().parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code) if isinstance(exc.code, int) else 2
-    directory = Path(args.directory)
+def _units(directory: Path) -> dict[str, str]:
+    """The ``[units]`` of ``DIR/case.toml`` (strings only; ``{}`` when absent)."""
+    from ..case_schema import printable
+
+    units = _case_data(directory).get("units", {})
+    if not isinstance(units, dict):
+        return {}
+    return {k: printable(v) for k, v in units.items() if isinstance(v, str)}
+
+
+def _read_history(directory: Path) -> dict | None:
+    """The complete rows of ``DIR/history.csv`` (warns of skipped ones), or None after an error."""
     history = directory / "history.csv"
     try:
         check_regular(history)
@@ -72,15 +95,45 @@ def main(argv: Sequence[str] | None = None) -> int:
             )
         else:
             print(f"pldem: error: {history} {exc.reason}", file=sys.stderr)
-        return 2
+        return None
     except (OSError, ValueError) as exc:
         print(f"pldem: error: cannot read {history}: {exc}", file=sys.stderr)
-        return 2
+        return None
     if "displacement" not in cols or "reaction" not in cols or cols["reaction"].size == 0:
         print(f"pldem: error: {history} holds no rows", file=sys.stderr)
-        return 2
+        return None
     if skipped:  # a copy cut short, or another writer: plot the complete rows
         print(f"pldem: warning: skipped {skipped} incomplete row(s) of {history}", file=sys.stderr)
+    return cols
+
+
+def _labels(directories: list[Path]) -> list[str]:
+    """Legend labels: the directory names, or the paths when names repeat."""
+    from ..case_schema import printable
+
+    names = [d.name or str(d) for d in directories]
+    if len(set(names)) < len(names):
+        names = [str(d) for d in directories]
+    return [printable(n) for n in names]
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``pldem plot``; returns the exit code."""
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code) if isinstance(exc.code, int) else 2
+    directories = [Path(d) for d in args.directories]
+    if len(directories) > 1 and not args.output:
+        print("pldem: error: give -o PNG to overlay several directories", file=sys.stderr)
+        return 2
+    runs = []
+    for directory in directories:
+        read = _read_history(directory)
+        if read is None:
+            return 2
+        runs.append(read)
+    directory, cols = directories[0], runs[0]
     reference = None
     if args.reference:
         try:
@@ -94,7 +147,15 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     png = Path(args.output) if args.output else directory / "force_displacement.png"
     try:
-        plot_force_displacement(cols, png, _title(directory), reference)
+        if len(runs) == 1:
+            plot_force_displacement(
+                cols, png, _title(directory), reference, units=_units(directory)
+            )
+        else:
+            titles = {_title(d) for d in directories}
+            title = titles.pop() if len(titles) == 1 else "force-displacement"
+            labelled = list(zip(_labels(directories), runs))
+            plot_runs(labelled, png, title, reference, units=_units(directory))
     except OSError as exc:
         print(f"pldem: error: cannot write {png}: {exc.strerror or exc}", file=sys.stderr)
         return 2
