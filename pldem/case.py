@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from importlib import resources
 from pathlib import Path
@@ -75,6 +75,7 @@ from .geometry import (
     inside_circle,
     inside_convex,
     offset_halfspaces,
+    polygon_plane,
     segment_point_distance,
     segments_cross,
     segments_cross_convex,
@@ -405,6 +406,9 @@ class Setup:
     bounds : (tuple, tuple)
         Bounding box ``(lower, upper)`` of the body as given (mm): the
         rectangle/box, the outline's or the mesh's.
+    notes : tuple of str
+        Warnings about the case that do not stop it (``pldem run``/``info`` print them
+        as ``pldem: warning:`` lines): a pre-crack through particle centres.
     """
 
     model: Model
@@ -419,6 +423,7 @@ class Setup:
     loaded_component: int = 0
     control: OpeningControl | LoadControl | None = None
     bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
+    notes: tuple[str, ...] = ()
 
     def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
         """The :class:`~pldem.loading.LoadHistoryRunner` of this setup.
@@ -566,6 +571,25 @@ def default_case_text() -> str:
 def default_case() -> Case:
     """The embedded default case, parsed."""
     return parse_case(default_case_text(), DEFAULT_CASE)
+
+
+def _check_one_largest(supports: Sequence[Support]) -> None:
+    """Without ``loading.loaded_set``, the support with the largest displacement must be one.
+
+    Two supports moved by the same largest amount (two loading points of a four-point
+    bending test, or both ends of a bar pulled apart) leave "the" load ambiguous.
+    """
+    largest = max((s.max_value for s in supports), default=0.0)
+    if largest == 0.0:
+        return
+    tied = [s.name for s in supports if s.max_value == largest]
+    if len(tied) > 1:
+        names = ", ".join(repr(n) for n in tied)
+        raise CaseError(
+            f"is not given and supports {names} share the largest prescribed displacement "
+            f"({largest:g}); name the one whose displacement and reaction are the load",
+            "loading.loaded_set",
+        )
 
 
 def read_case(path: str | None, overrides: Iterable[Override] = ()) -> Case:
@@ -867,6 +891,8 @@ def _sections(data: dict, text: str, source: str) -> Case:
     loading = Loading(
         factors, lo.get("loaded_set"), SteppingOptions.from_data(lo, "loading"), control
     )
+    if loading.loaded_set is None:
+        _check_one_largest(supports)
     if loading.loaded_set is not None:
         chosen = next(s for s in supports if s.name == loading.loaded_set)
         if chosen.max_value == 0.0:
@@ -1413,7 +1439,43 @@ def _build_setup(case: Case) -> Setup:
         loaded_component=axis,
         control=control,
         bounds=_body_bounds(g, mesh),
+        notes=crack_notes(case, particles),
     )
+
+
+CENTRE_TOLERANCE = 1e-6
+"""A pre-crack within this many spacings of a particle centre passes through it."""
+
+
+def crack_notes(case: Case, particles: Particles) -> tuple[str, ...]:
+    """Warnings for pre-cracks that pass through particle centres (within 1e-6 spacings).
+
+    A bond that touches a crack counts as crossing it (:func:`pldem.geometry.segments_cross`),
+    so a crack along a lattice row cuts every bond of the particles on it except those
+    along the row: a chain of particles bonded only to each other, a crack a spacing
+    wide instead of a cut between two rows.
+    """
+    x = particles.positions
+    tol = CENTRE_TOLERANCE * particles.spacing
+    notes = []
+    for k, crack in enumerate(case.geometry.cracks):
+        pts = np.asarray(crack.points(), dtype=float)
+        if case.geometry.dim == 2:
+            a, e = pts[0], pts[1] - pts[0]
+            t = np.clip((x - a) @ e / max(float(e @ e), 1e-300), 0.0, 1.0)
+            on = np.linalg.norm(x - (a + t[:, None] * e), axis=1) <= tol
+        else:
+            _, normal, _ = polygon_plane(pts)
+            on = segments_cross_polygon(x - tol * normal, x + tol * normal, pts)
+        count = int(np.count_nonzero(on))
+        if count:
+            notes.append(
+                f"geometry.cracks[{k}] passes through {count} particle centre(s) (within "
+                f"{CENTRE_TOLERANCE:g} spacings): their bonds across it are all cut, leaving "
+                "them bonded only along the crack; move it off the lattice sites "
+                "(e.g. by half a spacing)"
+            )
+    return tuple(notes)
 
 
 def _loads(case: Case, particles: Particles) -> ExternalLoads | None:

@@ -951,7 +951,8 @@ _LOADING = Table(
             String(),
             ABSENT,
             "",
-            'support whose displacement and reaction are "the" load',
+            'support whose displacement and reaction are "the" load; required when two '
+            "supports share the largest prescribed displacement",
             default_text="the support with the largest prescribed value",
         ),
         **SteppingOptions.keys(),

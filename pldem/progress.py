@@ -61,10 +61,6 @@ def fitting_fields(width: int) -> list[str]:
     return [name for name in order if name in kept]
 
 
-def _force(value: float) -> str:
-    return f"{value:.4g} N"
-
-
 class RunProgress:
     """Progress reporter.
 
@@ -82,6 +78,8 @@ class RunProgress:
         Plain mode: a line every this many steps ...
     plain_seconds : float
         ... or when this many seconds passed since the last line.
+    force_unit : str
+        The force unit of the case's ``[units]``, in the labels.
     """
 
     def __init__(
@@ -92,8 +90,10 @@ class RunProgress:
         stream: TextIO | None = None,
         plain_every: int = 10,
         plain_seconds: float = 10.0,
+        force_unit: str = "N",
     ) -> None:
         self.stream = stream or sys.stderr
+        self.unit = force_unit
         self.total = total
         self.done = done
         self.quiet = quiet
@@ -159,6 +159,9 @@ class RunProgress:
             self._bar = None
 
     # -- updates ----------------------------------------------------------------
+    def _force(self, value: float) -> str:
+        return f"{value:.4g} {self.unit}"
+
     def _refresh(self) -> None:
         if self._bar is not None:
             self._bar.update(self._task, completed=self.done, **self._fields)
@@ -182,7 +185,7 @@ class RunProgress:
             rounds=rounds,
             now=broken,
             broken=self._broken_before + broken,
-            reaction=_force(reaction),
+            reaction=self._force(reaction),
         )
         self._refresh()
 
@@ -211,8 +214,8 @@ class RunProgress:
             broken=broken,
             rounds=rounds,
             now=broken_now,
-            reaction=_force(reaction),
-            peak=_force(self.peak),
+            reaction=self._force(reaction),
+            peak=self._force(self.peak),
         )
         self._broken_before = broken
         if self.rich:
@@ -225,8 +228,9 @@ class RunProgress:
             self._last_line = now
             self.message(
                 f"step {step} ({done}/{self.total}) load factor {load_factor:.6g} "
-                f"reaction {reaction:.6g} N newton {iterations} rounds {rounds} "
-                f"broken {broken} (+{broken_now}); peak {self.peak:.6g} N at step {self.peak_step}"
+                f"reaction {reaction:.6g} {self.unit} newton {iterations} rounds {rounds} "
+                f"broken {broken} (+{broken_now}); "
+                f"peak {self.peak:.6g} {self.unit} at step {self.peak_step}"
             )
 
     def message(self, text: str) -> None:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import logging
 import re
 import signal
@@ -376,7 +377,7 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
     the first rank's) one-line message, before anything is written.
     """
     if comm.size == 1:
-        return _prepare(args, writes=True)
+        return _with_case_notes(_prepare(args, writes=True))
     from .case import CaseError
 
     job, error = None, ""
@@ -389,7 +390,14 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
     if first:
         raise RunError(first)
     assert job is not None
-    return job
+    return _with_case_notes(job)
+
+
+def _with_case_notes(job: Job) -> Job:
+    """``job`` with the warnings about its case (:attr:`pldem.case.Setup.notes`) first."""
+    if not job.setup.notes:
+        return job
+    return dataclasses.replace(job, notes=tuple(job.setup.notes) + job.notes)
 
 
 # -- interrupts -----------------------------------------------------------------
@@ -510,6 +518,14 @@ class RunSession:
         self._last_flush = 0.0
         self._columns_written = ""
         self.case_units: dict[str, str] = dict(job.case.data.get("units", {}))
+        # the units of the case's [units] in every printed and logged label
+        self.mm = printable(self.case_units.get("length", "mm"))
+        self.N = printable(self.case_units.get("force", "N"))
+        self.MPa = printable(self.case_units.get("stress", "MPa"))
+        # ... and as they go into a logging format string
+        self.log_mm, self.log_N, self.log_MPa = (
+            u.replace("%", "%%") for u in (self.mm, self.N, self.MPa)
+        )
         self.t0 = time.perf_counter()
         self._step_started = self.t0
 
@@ -641,7 +657,7 @@ class RunSession:
         ps = case.particles
         if ps.irregular:
             log.info(
-                "particles: %s, seed %d, disorder %g spacings (spacing %.6g mm)",
+                f"particles: %s, seed %d, disorder %g spacings (spacing %.6g {self.log_mm})",
                 ps.arrangement,
                 ps.seed,
                 ps.disorder,
@@ -651,7 +667,8 @@ class RunSession:
         if cal.method == "homogenisation":
             log.info("calibration measured by homogenisation on %d periodic samples", cal.samples)
         log.info(
-            "calibration: K0 %.6g N/mm, critical strain %.6g, E %.6g MPa, f_t %.6g MPa",
+            f"calibration: K0 %.6g {self.log_N}/{self.log_mm}, critical strain %.6g, "
+            f"E %.6g {self.log_MPa}, f_t %.6g {self.log_MPa}",
             cal.K0,
             cal.critical_strain,
             cal.youngs_modulus,
@@ -667,7 +684,8 @@ class RunSession:
         log.info("stepping: %s", s.stepping)
         name, comp, value = self.runner.loaded
         log.info(
-            "loading: %d targets in (%.6g, %.6g]; loaded set %r, axis %s, %.6g mm at load 1",
+            "loading: %d targets in (%.6g, %.6g]; loaded set %r, axis %s, "
+            f"%.6g {self.log_mm} at load 1",
             self.targets.size,
             0.0,
             self.targets[-1] if self.targets.size else 0.0,
@@ -681,8 +699,9 @@ class RunSession:
         """Log one converged step with its wall time."""
         now = time.perf_counter()
         log.info(
-            "step %d: load factor %.6g, displacement %.6g mm, reaction %.6g N, newton %d, "
-            "rounds %d, broken %d (+%d), cutbacks %d, free fragments %d (%.3f s)",
+            f"step %d: load factor %.6g, displacement %.6g {self.log_mm}, "
+            f"reaction %.6g {self.log_N}, newton %d, rounds %d, broken %d (+%d), cutbacks %d, "
+            "free fragments %d (%.3f s)",
             rec.step,
             rec.load_factor,
             rec.displacement,
@@ -812,7 +831,9 @@ class RunSession:
         every = max(1, int(self.setup.output.every))
         done = ck.next_target if ck else 0
         plain_every = max(1, round(self.targets.size / 20))
-        progress = RunProgress(self.targets.size, done, self.quiet, plain_every=plain_every)
+        progress = RunProgress(
+            self.targets.size, done, self.quiet, plain_every=plain_every, force_unit=self.N
+        )
         self.progress = progress
         interrupted = False
         last: State | None = None
@@ -954,7 +975,8 @@ class RunSession:
         peak, final, broken, steps = self.stats()
         return (
             f"finished {steps} steps in {time.perf_counter() - self.t0:.1f} s: peak reaction "
-            f"{peak:.6g} N at step {self.peak_step()}, final {final:.6g} N, {broken} broken bonds; "
+            f"{peak:.6g} {self.N} at step {self.peak_step()}, final {final:.6g} {self.N}, "
+            f"{broken} broken bonds; "
             f"output in {self.out}"
         )
 
@@ -963,8 +985,8 @@ class RunSession:
         peak, final, broken, steps = self.stats()
         before = peak_load([float(r.get("reaction_before_fracture", 0.0)) for r in self.rows])
         log.info(
-            "%s after step %d (%.1f s wall): peak reaction %.6g N, final reaction %.6g N, "
-            "peak before fracture rounds %.6g N, %d broken bonds, "
+            f"%s after step %d (%.1f s wall): peak reaction %.6g {self.log_N}, final reaction "
+            f"%.6g {self.log_N}, peak before fracture rounds %.6g {self.log_N}, %d broken bonds, "
             "%d Newton iterations in this session",
             status,
             steps,

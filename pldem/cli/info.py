@@ -86,6 +86,8 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     parts, pairs = model.particles, model.pairs
     axis = "xyz"[setup.loaded_component]
 
+    units = case.data["units"]
+    length, force, stress = (escape(units[k]) for k in ("length", "force", "stress"))
     t = _table(f"Case: {escape(case.title or case.source)}")
     t.add_row("source", escape(case.source))
     t.add_row("units", escape(", ".join(f"{k} {v}" for k, v in case.data["units"].items())))
@@ -95,13 +97,12 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     )
     lower, upper = setup.bounds  # a mesh body's are known once the mesh is read
     size = " x ".join(f"{u - lo:g}" for lo, u in zip(lower, upper))
-    t.add_row("body", escape(f"{size} {case.data['units']['length']} {shape}"))
+    t.add_row("body", f"{size} {length} {escape(shape)}")
     t.add_row("cracks / holes / notches", f"{len(g.cracks)} / {len(g.holes)} / {len(g.notches)}")
     console.print(t)
     console.print()
 
     bonded = int(np.count_nonzero(pairs.bonded))
-    length = escape(case.data["units"]["length"])
     t = _table("Particles and pairs")
     t.add_row("particles", f"{parts.count} ({parts.arrangement}, spacing {parts.spacing:g})")
     if case.particles.irregular:
@@ -134,7 +135,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     console.print()
 
     t = Table(title="Supports", title_justify="left", box=None, pad_edge=False)
-    for col in ("name", "region", "particles", "prescribed (mm at full load)"):
+    for col in ("name", "region", "particles", f"prescribed ({length} at full load)"):
         t.add_column(col)
     for s, sup in zip(model.constraints, case.supports):
         comps = ", ".join(f"{'xyz'[c]} = {v:g}" for c, v in zip(s.components, s.values))
@@ -148,7 +149,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
             "region",
             "particles",
             "given",
-            "resultant (N at full load)",
+            f"resultant ({force} at full load)",
             "scaling",
         ):
             t.add_column(col)
@@ -179,30 +180,30 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
             f"(seeds {CALIBRATION_SEEDS[0]}..{CALIBRATION_SEEDS[cal.samples - 1]}): E, nu "
             "(affine strain + periodic fluctuation), f_t (uniaxial stress, 1 % of bonds at s_d)",
         )
-    t.add_row("K0 (pair stiffness)", f"{cal.K0:.6g} N/mm")
+    t.add_row("K0 (pair stiffness)", f"{cal.K0:.6g} {force}/{length}")
     t.add_row("critical strain (s_d - R) / L", f"{cal.critical_strain:.6g}")
     t.add_row("n", f"{cal.n:g}")
-    t.add_row("nearest bond: L, R, s_d", f"{L:g}, {R:.6g}, {peak_ratio(cal.n) * R:.6g} mm")
-    t.add_row("nearest bond: peak force", f"{cal.peak_force_nearest:.6g} N")
-    t.add_row(f"Young's modulus E ({axis})", f"{cal.youngs_modulus:.6g} MPa")
+    t.add_row("nearest bond: L, R, s_d", f"{L:g}, {R:.6g}, {peak_ratio(cal.n) * R:.6g} {length}")
+    t.add_row("nearest bond: peak force", f"{cal.peak_force_nearest:.6g} {force}")
+    t.add_row(f"Young's modulus E ({axis})", f"{cal.youngs_modulus:.6g} {stress}")
     if cal.volumetric_modulus:
         plane = " in-plane" if case.material.plane == "strain" else ""
         t.add_row(f"Poisson ratio (pairs + many-body term{plane})", f"{cal.poisson_ratio:.4f}")
-        t.add_row("kappa (many-body term, Eq. 8)", f"{cal.volumetric_modulus:.6g} MPa")
+        t.add_row("kappa (many-body term, Eq. 8)", f"{cal.volumetric_modulus:.6g} {stress}")
     else:
         what = "measured" if cal.method == "homogenisation" else "lattice"
         t.add_row(f"Poisson ratio ({what})", f"{cal.poisson_ratio:.4f}")
         if case.material.poisson is not None:
             t.add_row("Poisson ratio (material, informational)", f"{case.material.poisson:g}")
-    t.add_row("constrained modulus C_aaaa", f"{cal.constrained_modulus:.6g} MPa")
+    t.add_row("constrained modulus C_aaaa", f"{cal.constrained_modulus:.6g} {stress}")
     t.add_row("anisotropy (Zener, 1 = isotropic)", f"{cal.anisotropy:.4f}")
     fp = fracture_properties(cal)
     given = case.material
     both = given.tensile_strength is not None and given.fracture_energy is not None
     implied_ft = "" if given.tensile_strength is not None else " (implied)"
     implied_gf = "" if given.fracture_energy is not None else " (implied)"
-    t.add_row("tensile strength f_t" + implied_ft, f"{cal.tensile_strength:.6g} MPa")
-    t.add_row("fracture energy G_f" + implied_gf, f"{fp.fracture_energy:.6g} N/mm")
+    t.add_row("tensile strength f_t" + implied_ft, f"{cal.tensile_strength:.6g} {stress}")
+    t.add_row("fracture energy G_f" + implied_gf, f"{fp.fracture_energy:.6g} {force}/{length}")
     t.add_row("l_ch = E G_f / f_t^2", f"{fp.characteristic_length:.6g} {length}")
     t.add_row("spacing / l_ch", f"{parts.spacing / fp.characteristic_length:.4g}")
     if both:
@@ -212,7 +213,7 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
             f"{cal.softening}, tail (s_f - s_d)/R = {cal.tail:.6g}, "
             f"{'damage (irreversible)' if law.irreversible else 'reversible'}",
         )
-        t.add_row("nearest bond: s_f, strain at s_f", f"{law.break_ratio * R:.6g} mm, "
+        t.add_row("nearest bond: s_f, strain at s_f", f"{law.break_ratio * R:.6g} {length}, "
                   f"{cal.final_strain:.6g}")  # fmt: skip
         t.add_row("work to s_f / work to s_d", f"{work_ratio(cal.softening, cal.tail, cal.n):.6g}")
     else:
@@ -243,14 +244,13 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     console.print()
 
     lf = setup.load_factors
-    length = escape(case.data["units"]["length"])
     loaded = next(s for s in model.constraints if s.name == setup.loaded_set)
     inc = np.diff(np.concatenate([[0.0], lf]))
     t = _table("Load stepping")
     loads = model.loads
     if loads is not None and loads.drives and not np.any(model.layout.prescribed_values):
         value = loads.magnitude()  # load control: the steps scale the forces
-        unit = escape(case.data["units"]["force"])
+        unit = force
         t.add_row("load", f"the proportional forces, P = {value:.6g} {unit} at full load")
     else:
         unit = length
@@ -313,6 +313,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         case = read_case(args.case, parse_overrides(args.set))
         setup = build_setup(case)
+        for note in setup.notes:
+            print(f"pldem: warning: {note}", file=sys.stderr)
         describe(case, setup, PipeConsole(highlight=False, soft_wrap=False))
     except BrokenPipeError:
         raise  # stdout closed by its reader: pldem.cli.main ends quietly

@@ -48,7 +48,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Run a case for every combination of override values, one output "
         "directory each (DIR/run000, ...), and collect the peak loads in DIR/sweep.csv.",
     )
-    p.add_argument("case", nargs="?", help="case file (TOML); default: the embedded paper case")
+    p.add_argument(
+        "case", nargs="?", metavar="CASE", help="case file (TOML); default: the embedded paper case"
+    )
     p.add_argument(
         "--set",
         action="append",
