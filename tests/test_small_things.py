@@ -115,3 +115,26 @@ def test_two_supports_with_the_same_largest_displacement_need_loaded_set(tmp_pat
     assert cli.main(["info", str(path)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "loading.loaded_set" in err[0]
+
+
+def test_removals_csv_indexing_is_as_stated(tmp_path):
+    """history.json says bond, i, j are 0-based into Model.pairs and the particles: check it."""
+    import json
+
+    import numpy as np
+
+    from pldem.output import read_csv_columns
+
+    text = coarse_case_text(steps=2).replace("spacing = 2.5", "spacing = 5.0")
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert run_cli.main([str(path), "-o", str(out), "-q"]) == 0
+    meta = json.loads((out / "history.json").read_text())
+    assert "0-based" in meta["removals.csv"]["indexing"]
+    r = read_csv_columns(out / "removals.csv")
+    bond, i, j = (r[k].astype(int) for k in ("bond", "i", "j"))
+    assert bond.size > 0
+    pairs = build_setup(load_case(path)).model.pairs
+    np.testing.assert_array_equal(pairs.i[bond], i)
+    np.testing.assert_array_equal(pairs.j[bond], j)
