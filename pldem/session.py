@@ -507,6 +507,7 @@ class RunSession:
         self.root = comm.rank == 0  # the rank that writes
         self.partition = partition
         self.quiet = quiet or not self.root
+        self.display = not quiet  # the same on every rank (collective reactions for the bar)
         self.step_hook = step_hook
         self.guard = InterruptGuard(deferred=comm.size > 1)
         self.fingerprint = fingerprint(self.model, self.targets, run_options(job.setup))
@@ -740,7 +741,8 @@ class RunSession:
         def on_round(rounds: int, broken: int, state: State) -> None:
             progress.round(rounds, broken, runner.load(state)[1])
 
-        runner.on_round = on_round
+        if self.display:  # the reaction is a reduction: every rank or none computes it
+            runner.on_round = on_round
         return runner
 
     def start(self) -> None:

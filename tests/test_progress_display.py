@@ -63,10 +63,18 @@ def test_plain_lines_carry_the_step_peak():
     assert lines[1].endswith("peak -55 N at step 2"), lines[1]
 
 
-def test_a_run_prints_rounds_and_the_peak_step(tmp_path, capsys):
+def test_a_run_prints_rounds_and_the_peak_step(tmp_path, capsys, monkeypatch):
     case = write_case(tmp_path, steps=10)
     case.write_text(case.read_text().replace("spacing = 2.5", "spacing = 5.0"))
     out = tmp_path / "out"
+    rounds_seen = []
+    real_round = RunProgress.round
+
+    def spy(self, rounds, broken, reaction):
+        rounds_seen.append((rounds, broken, reaction))
+        real_round(self, rounds, broken, reaction)
+
+    monkeypatch.setattr(RunProgress, "round", spy)
     assert run_cli.main([str(case), "-o", str(out)]) == 0  # stderr is not a terminal here
     err = capsys.readouterr().err.splitlines()
     h = read_csv_columns(out / "history.csv")
@@ -78,6 +86,10 @@ def test_a_run_prints_rounds_and_the_peak_step(tmp_path, capsys):
         now = int(re.search(r"\(\+(\d+)\)", line).group(1))
         assert rounds == h["fracture_rounds"][k] and now == h["broken_now"][k], line
     assert np.any(h["fracture_rounds"] > 0)  # a cascade happened
+    # the display heard of every round inside the steps, with the reaction after it
+    assert len(rounds_seen) >= h["fracture_rounds"].sum()
+    assert max(r for r, _, _ in rounds_seen) == h["fracture_rounds"].max()
+    assert all(np.isfinite(f) for _, _, f in rounds_seen)
     peak_step = int(h["step"][np.argmax(np.abs(h["reaction"]))])
     assert steps[-1].endswith(f"at step {peak_step}"), steps[-1]
     summary = err[-1]
