@@ -17,7 +17,9 @@ Contract
    the output failed during the run (``EX_IOERR``: a full disk, ...); 130
    interrupted (SIGINT/SIGTERM): the write in progress is completed, a
    checkpoint is written, and ``pldem run --resume -o DIR`` continues to the
-   same history as an uninterrupted run.
+   same history as an uninterrupted run.  ``--resume`` with a longer load
+   history (``--set loading.steps=...``, a larger displacement) extends a
+   finished or interrupted run from its checkpoint (:mod:`pldem.extension`).
 4. Under ``mpirun -n N`` (N > 1) the same session runs on every rank over
    PETSc (:mod:`pldem.parallel`); rank 0 locks the directory, writes and prints.
 """
@@ -55,7 +57,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("-o", "--output", metavar="DIR", help="output directory (default: from case)")
     g = p.add_mutually_exclusive_group()
-    g.add_argument("--resume", action="store_true", help="continue from DIR/checkpoint.npz")
+    g.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue from DIR/checkpoint.npz (a longer load history extends the run)",
+    )
     g.add_argument(
         "--force", action="store_true", help="wipe an existing output directory and restart"
     )
