@@ -201,9 +201,12 @@ def test_control_characters_in_the_title_are_not_copied_raw(tmp_path, monkeypatc
     import pldem.output as output
 
     real = output.plot_force_displacement
-    monkeypatch.setattr(
-        session, "plot_force_displacement", lambda h, p, t="", **kw: titles.append(t) or real(h, p, t, **kw)
-    )
+
+    def spy(h, p, t="", **kw):
+        titles.append(t)
+        real(h, p, t, **kw)
+
+    monkeypatch.setattr(session, "plot_force_displacement", spy)
     out = tmp_path / "out"
     assert run_cli.main([str(case), "-o", str(out), "-q"]) == 0
     log = (out / "run.log").read_text()

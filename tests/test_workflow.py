@@ -1,8 +1,9 @@
 """Extending a run with ``--resume`` and a longer load history (docs/output.md, pldem.extension).
 
-The paper plate at spacing 5 mm (9 x 13 particles) keeps them fast.  A run of N steps to displacement d, extended to cN steps to cd, is the straight run of
-the extended case: bit for bit when c is a power of two (dividing a load factor by c is
-then exact), to round-off otherwise.
+The paper plate at spacing 5 mm (9 x 13 particles) keeps them fast.  A run of N steps to
+displacement d, extended to cN steps to cd, is the straight run of the extended case: bit
+for bit when c is a power of two (dividing a load factor by c is then exact), to round-off
+otherwise.
 """
 
 from __future__ import annotations
