@@ -138,3 +138,15 @@ def test_removals_csv_indexing_is_as_stated(tmp_path):
     pairs = build_setup(load_case(path)).model.pairs
     np.testing.assert_array_equal(pairs.i[bond], i)
     np.testing.assert_array_equal(pairs.j[bond], j)
+
+
+def test_a_3d_crack_polygon_through_particle_centres_is_warned_about():
+    """The 3D plate's crack moved from y = 19 (between rows) to the row y = 20."""
+    from pathlib import Path
+
+    text = (Path(__file__).parent.parent / "cases" / "plate_through_crack_3d.toml").read_text()
+    between = "[[-1.0, 19.0, -1.0], [12.0, 19.0, -1.0], [12.0, 19.0, 5.0], [-1.0, 19.0, 5.0]]"
+    assert between in text and build_setup(load_case(text)).notes == ()
+    (note,) = build_setup(load_case(text.replace(between, between.replace("19.0", "20.0")))).notes
+    # x = 0, 2, ..., 12 in each of the 3 layers z = 0, 2, 4
+    assert note.startswith("geometry.cracks[0] passes through 21 particle centre(s)"), note
