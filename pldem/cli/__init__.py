@@ -25,7 +25,7 @@ COMMANDS: dict[str, str] = {
     "run": "run a case: solve the load history and write the output directory",
     "sweep": "run a case for a grid of --set values and tabulate the peak loads",
     "info": "validate a case and describe the model it builds, without solving",
-    "plot": "plot the force-displacement curve of an output directory",
+    "plot": "plot the force-displacement curves of output directories (overlaid)",
     "calibrate": "fit the pair-law constants to a material and lattice",
 }
 
