@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import logging
 import re
 import signal
@@ -72,6 +73,7 @@ from .output import (
     columns_text,
     history_columns,
     history_text,
+    peak_index,
     peak_load,
     plot_force_displacement,
     pvd_text,
@@ -80,7 +82,7 @@ from .output import (
     vtu_name,
     write_vtu,
 )
-from .overrides import Override, apply_overrides, override_text, parse_overrides
+from .overrides import parse_overrides
 from .progress import RunProgress
 from .share import SERIAL, Comm
 from .state import State
@@ -146,15 +148,11 @@ def _same_effective(case: Case, saved_text: str) -> bool:
         return False
 
 
-def _check_resumed_overrides(saved: Path, text: str, overrides: Sequence[Override]) -> None:
-    """Refuse overrides that would change the case of the run being resumed (no CASE given)."""
-    document = tomllib.loads(text)
-    for key, value in overrides:
-        if apply_overrides(document, [(key, value)]) != document:
-            raise RunError(
-                f"{override_text([(key, value)])} differs from {saved}; "
-                "resume uses the case it started with"
-            )
+def _same_document(a: str, b: str) -> bool:
+    try:
+        return tomllib.loads(a) == tomllib.loads(b)
+    except tomllib.TOMLDecodeError:
+        return False
 
 
 def _make_directory(outdir: Path) -> bool:
@@ -241,7 +239,12 @@ def _undo_fresh(outdir: Path) -> None:
 
 
 def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) -> tuple:
-    """(setup, case, checkpoint, notes) of a resume from the locked ``outdir``."""
+    """(setup, case, checkpoint, notes) of a resume from the locked ``outdir``.
+
+    A case (``CASE`` or ``--set``) that differs from the saved one only in its load
+    history past the checkpoint extends the run (:mod:`pldem.extension`): the saved
+    ``case.toml`` is then replaced by the extended case.
+    """
     from .case import build_setup, parse_case
 
     saved = outdir / "case.toml"
@@ -252,35 +255,80 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
             raise RunError(f"nothing to resume: {saved} not found") from None
         raise RunError(f"cannot resume: {saved} {exc.reason}") from None
     overrides = parse_overrides(getattr(args, "set", None))
+    new_case = None
     if args.case is not None and case.text != text and not _same_effective(case, text):
-        with_sets = f" with {override_text(overrides)}" if overrides else ""
-        raise RunError(
-            f"{args.case}{with_sets} differs from {saved}; resume uses the case it started with"
-        )
+        new_case = case
     if args.case is None and overrides:
-        _check_resumed_overrides(saved, text, overrides)
+        new_case = parse_case(text, str(saved), overrides)
+    if new_case is not None and _same_document(new_case.text, text):
+        new_case = None  # comments aside, or overrides that repeat the saved values
+    extended = None
+    if new_case is not None:
+        extended = _extension_keys(text, new_case, saved)
     case = parse_case(text, str(saved))
     setup = build_setup(case)
     notes: tuple[str, ...] = ()
     try:
         ck, fallback = load_latest_checkpoint(outdir / "checkpoint.npz")
         check_matches(ck, setup.model, setup.load_factors, run_options(setup))
+        if new_case is not None:
+            from .extension import extend_checkpoint
+
+            new_setup = build_setup(new_case)
+            options = run_options(new_setup)
+            if options != run_options(setup):
+                raise RunError(
+                    f"{_key_list(extended)}: changes the solver, fracture or stepping settings; "
+                    "resume uses the case it started with"
+                )
+            ck = extend_checkpoint(ck, setup, new_setup, new_case.data, options, extended or ())
+            check_matches(ck, new_setup.model, new_setup.load_factors, options)
+            old_end = setup.load_factors[-1] if setup.load_factors.size else 0.0
+            notes = (
+                f"extended the load history ({_key_list(extended)}): {setup.load_factors.size} "
+                f"targets to {new_setup.load_factors.size}, continuing from step {ck.state.step} "
+                f"(load factor {ck.state.load_factor:.6g}, {old_end:.6g} of the saved case)",
+            )
+            case, setup = new_case, new_setup
     except CheckpointError as exc:
         raise RunError(str(exc)) from None
     if fallback:
-        notes = (
+        notes += (
             f"{fallback}; resuming from the previous checkpoint "
             f"{previous_path(outdir / 'checkpoint.npz').name} (step {ck.state.step})",
         )
     if writes and not has_manifest(outdir):  # an output of an older pldem: mark it as pldem's
         with contextlib.suppress(OSError):
             write_manifest(outdir, __version__)
+    if writes and new_case is not None:  # the output's case.toml is the case its files follow
+        try:
+            atomic_write(saved, case.text)
+        except OSError as exc:
+            raise RunError(f"cannot write {saved}: {exc.strerror or exc}") from None
     return setup, case, ck, notes
 
 
 def _serial_only(setup: Setup, distributed: bool) -> None:
     if distributed and setup.dynamics is not None:
         raise RunError("a [dynamics] run is serial only for now; run it without mpirun")
+
+
+def _key_list(keys: Sequence[str] | None) -> str:
+    return ", ".join(keys or ()) or "the load history"
+
+
+def _extension_keys(text: str, new_case, saved: Path) -> list[str]:
+    """The keys ``new_case`` changes in the saved case; refuses those an extension may not."""
+    from .extension import changed_keys, refused_key
+
+    keys = changed_keys(tomllib.loads(text), tomllib.loads(new_case.text))
+    bad = refused_key(keys)
+    if bad is not None:
+        raise RunError(
+            f"{bad} differs from {saved}; a resumed run may change only its load history "
+            "(loading.steps, loading.load_factors, supports[i].displacement) and output.*"
+        )
+    return keys
 
 
 def _prepare(args: argparse.Namespace, writes: bool, distributed: bool = False) -> Job:
@@ -338,7 +386,7 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
     the first rank's) one-line message, before anything is written.
     """
     if comm.size == 1:
-        return _prepare(args, writes=True)
+        return _with_case_notes(_prepare(args, writes=True))
     from .case import CaseError
 
     job, error = None, ""
@@ -351,7 +399,14 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
     if first:
         raise RunError(first)
     assert job is not None
-    return job
+    return _with_case_notes(job)
+
+
+def _with_case_notes(job: Job) -> Job:
+    """``job`` with the warnings about its case (:attr:`pldem.case.Setup.notes`) first."""
+    if not job.setup.notes:
+        return job
+    return dataclasses.replace(job, notes=tuple(job.setup.notes) + job.notes)
 
 
 # -- interrupts -----------------------------------------------------------------
@@ -461,6 +516,7 @@ class RunSession:
         self.root = comm.rank == 0  # the rank that writes
         self.partition = partition
         self.quiet = quiet or not self.root
+        self.display = not quiet  # the same on every rank (collective reactions for the bar)
         self.step_hook = step_hook
         self.guard = InterruptGuard(deferred=comm.size > 1)
         self.fingerprint = fingerprint(self.model, self.targets, run_options(job.setup))
@@ -472,6 +528,14 @@ class RunSession:
         self._last_flush = 0.0
         self._columns_written = ""
         self.case_units: dict[str, str] = dict(job.case.data.get("units", {}))
+        # the units of the case's [units] in every printed and logged label
+        self.mm = printable(self.case_units.get("length", "mm"))
+        self.N = printable(self.case_units.get("force", "N"))
+        self.MPa = printable(self.case_units.get("stress", "MPa"))
+        # ... and as they go into a logging format string
+        self.log_mm, self.log_N, self.log_MPa = (
+            u.replace("%", "%%") for u in (self.mm, self.N, self.MPa)
+        )
         self.t0 = time.perf_counter()
         self._step_started = self.t0
 
@@ -583,7 +647,8 @@ class RunSession:
         if not self.root:
             return
         cols = {k: np.array([float(r[k]) for r in self.rows]) for k in ("displacement", "reaction")}
-        plot_force_displacement(cols, self.out / "force_displacement.png", self.job.case.title)
+        png = self.out / "force_displacement.png"
+        plot_force_displacement(cols, png, self.job.case.title, units=self.case_units)
 
     # -- logging --------------------------------------------------------------
     def log_header(self) -> None:
@@ -602,7 +667,7 @@ class RunSession:
         ps = case.particles
         if ps.irregular:
             log.info(
-                "particles: %s, seed %d, disorder %g spacings (spacing %.6g mm)",
+                f"particles: %s, seed %d, disorder %g spacings (spacing %.6g {self.log_mm})",
                 ps.arrangement,
                 ps.seed,
                 ps.disorder,
@@ -612,7 +677,8 @@ class RunSession:
         if cal.method == "homogenisation":
             log.info("calibration measured by homogenisation on %d periodic samples", cal.samples)
         log.info(
-            "calibration: K0 %.6g N/mm, critical strain %.6g, E %.6g MPa, f_t %.6g MPa",
+            f"calibration: K0 %.6g {self.log_N}/{self.log_mm}, critical strain %.6g, "
+            f"E %.6g {self.log_MPa}, f_t %.6g {self.log_MPa}",
             cal.K0,
             cal.critical_strain,
             cal.youngs_modulus,
@@ -628,7 +694,8 @@ class RunSession:
         log.info("stepping: %s", s.stepping)
         name, comp, value = self.runner.loaded
         log.info(
-            "loading: %d targets in (%.6g, %.6g]; loaded set %r, axis %s, %.6g mm at load 1",
+            "loading: %d targets in (%.6g, %.6g]; loaded set %r, axis %s, "
+            f"%.6g {self.log_mm} at load 1",
             self.targets.size,
             0.0,
             self.targets[-1] if self.targets.size else 0.0,
@@ -642,8 +709,9 @@ class RunSession:
         """Log one converged step with its wall time."""
         now = time.perf_counter()
         log.info(
-            "step %d: load factor %.6g, displacement %.6g mm, reaction %.6g N, newton %d, "
-            "rounds %d, broken %d (+%d), cutbacks %d, free fragments %d (%.3f s)",
+            f"step %d: load factor %.6g, displacement %.6g {self.log_mm}, "
+            f"reaction %.6g {self.log_N}, newton %d, rounds %d, broken %d (+%d), cutbacks %d, "
+            "free fragments %d (%.3f s)",
             rec.step,
             rec.load_factor,
             rec.displacement,
@@ -678,6 +746,12 @@ class RunSession:
         )
         if ck is not None:
             runner.restore(ck.solver)  # the factor and load path the uninterrupted run had
+
+        def on_round(rounds: int, broken: int, state: State) -> None:
+            progress.round(rounds, broken, runner.load(state)[1])
+
+        if self.display:  # the reaction is a reduction: every rank or none computes it
+            runner.on_round = on_round
         return runner
 
     def start(self) -> None:
@@ -768,7 +842,9 @@ class RunSession:
         every = max(1, int(self.setup.output.every))
         done = ck.next_target if ck else 0
         plain_every = max(1, round(self.targets.size / 20))
-        progress = RunProgress(self.targets.size, done, self.quiet, plain_every=plain_every)
+        progress = RunProgress(
+            self.targets.size, done, self.quiet, plain_every=plain_every, force_unit=self.N
+        )
         self.progress = progress
         interrupted = False
         last: State | None = None
@@ -782,6 +858,8 @@ class RunSession:
                 for note in self.job.notes:
                     log.warning("%s", note)
                 self.start()
+                for row in self.rows:  # the peak so far, of a resumed run too
+                    progress.seen(int(row["step"]), float(row["reaction"]))
                 self.flush(force=True)
             last = self.runner.state
             self._step_started = time.perf_counter()
@@ -811,6 +889,8 @@ class RunSession:
                         rec.newton_iterations,
                         rec.broken_bonds,
                         rec.reaction,
+                        rec.fracture_rounds,
+                        rec.broken_now,
                     )
                     if self.step_hook is not None:
                         self.step_hook(rec, st)
@@ -896,12 +976,19 @@ class RunSession:
         steps = int(self.rows[-1]["step"]) if self.rows else 0
         return (peak_load(F), F[-1] if F else 0.0, broken, steps)
 
+    def peak_step(self) -> int:
+        """The step of the peak reaction (its first row of largest magnitude; 0 if none)."""
+        F = [float(r["reaction"]) for r in self.rows]
+        return int(self.rows[peak_index(F)]["step"]) if F else 0
+
     def summary_line(self) -> str:
         """The one line printed at the end of a finished run."""
         peak, final, broken, steps = self.stats()
         return (
             f"finished {steps} steps in {time.perf_counter() - self.t0:.1f} s: peak reaction "
-            f"{peak:.6g} N, final {final:.6g} N, {broken} broken bonds; output in {self.out}"
+            f"{peak:.6g} {self.N} at step {self.peak_step()}, final {final:.6g} {self.N}, "
+            f"{broken} broken bonds; "
+            f"output in {self.out}"
         )
 
     def log_summary(self, status: str) -> None:
@@ -909,8 +996,8 @@ class RunSession:
         peak, final, broken, steps = self.stats()
         before = peak_load([float(r.get("reaction_before_fracture", 0.0)) for r in self.rows])
         log.info(
-            "%s after step %d (%.1f s wall): peak reaction %.6g N, final reaction %.6g N, "
-            "peak before fracture rounds %.6g N, %d broken bonds, "
+            f"%s after step %d (%.1f s wall): peak reaction %.6g {self.log_N}, final reaction "
+            f"%.6g {self.log_N}, peak before fracture rounds %.6g {self.log_N}, %d broken bonds, "
             "%d Newton iterations in this session",
             status,
             steps,
