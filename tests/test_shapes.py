@@ -467,7 +467,7 @@ def test_disc_between_rigid_platens_is_squeezed_symmetrically():
         + "width = 4.0\ndisplacement = { y = -0.002 }\n"
         + '[[rigid_bodies]]\nname = "lower"\npoint = [0.0, -6.5]\nnormal = [0.0, 1.0]\n'
         + "width = 4.0\ndisplacement = { y = 0.002 }\n"
-        + "[loading]\nsteps = 2\n[fracture]\nenabled = false\n"
+        + "[loading]\nsteps = 2\nloaded_set = \"upper\"\n[fracture]\nenabled = false\n"
     )
     setup = build_setup(load_case(text))
     runner = setup.make_runner()
