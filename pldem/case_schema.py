@@ -250,6 +250,9 @@ class Potential(Options):
     )
 
 
+_FORMATS = ("vtu", "exodus")  # pldem.output.FORMATS (output imports this module)
+
+
 @dataclass(frozen=True)
 class OutputOptions(Options):
     """``[output]``: where results go and how often a VTU is written.
@@ -271,9 +274,26 @@ class OutputOptions(Options):
         "-",
         "write a VTU every this many converged steps (the last step is always written)",
     )
+    format: str | list[str] = option(
+        "vtu",
+        OneOf((String(_FORMATS), StringList(_FORMATS))),
+        "",
+        "mesh format of the written steps, or a list of them: `vtu` (result.pvd, vtu/, "
+        "broken.pvd), `exodus` (Exodus II, exodus/step_NNNNN.e; needs netCDF4)",
+    )
+
+    @property
+    def formats(self) -> tuple[str, ...]:
+        """The mesh formats to write (``format`` as a tuple)."""
+        return (self.format,) if isinstance(self.format, str) else tuple(self.format)
 
 
 # -- cross-key rules -----------------------------------------------------------
+def _output_rule(raw: dict, out: dict, key: str) -> None:
+    if out.get("format") == []:
+        raise CaseError(f"name at least one of {', '.join(_FORMATS)}", join(key, "format"), [])
+
+
 def _particles_rule(raw: dict, out: dict, key: str) -> None:
     # "neither" is allowed here for one-particle-per-cell meshes; _dimension_rule decides
     if "spacing" in raw and "count" in raw:
@@ -1270,7 +1290,7 @@ SCHEMA = Table(
             "",
             "solver settings",
         ),
-        "output": Key(OutputOptions.table(), {}, "", "output settings"),
+        "output": Key(OutputOptions.table(_output_rule), {}, "", "output settings"),
     },
     rule=_top_rule,
 )

@@ -14,7 +14,8 @@ release racing a new run never lets two runs hold it.
 
 *Manifest.*  ``DIR/.pldem-manifest`` (written when a run starts) marks the
 directory as pldem's and lists what pldem writes in it, :data:`OUTPUTS`:
-fixed names, ``vtu/step_*`` files and the temporaries of atomic writes.
+fixed names, ``vtu/step_*``, ``vtu/broken_*`` and ``exodus/step_*`` files and the
+temporaries of atomic writes.
 :func:`clear_outputs` (``--force``) removes exactly the entries that match
 those patterns and leaves everything else (a ``thesis.tex``, a ``sub/``
 directory) where it is.  A directory without a manifest (written by an older
@@ -54,10 +55,14 @@ OUTPUTS = (
     "vtu/step_*.vtu",
     "vtu/step_*.pvtu",
     "vtu/.*.tmp",
+    "broken.pvd",
+    "vtu/broken_*.vtu",
+    "exodus/step_*.e",
+    "exodus/.*.tmp",
 )
 """Relative paths (fnmatch patterns) of everything pldem writes in an output directory."""
 _OWN = (LOCK_NAME, MANIFEST_NAME)
-_VTU = "vtu"
+_SUBDIRS = ("vtu", "exodus")
 
 
 class DirectoryInUseError(Exception):
@@ -206,9 +211,9 @@ def _entries(directory: Path) -> tuple[list[Path], list[str]]:
         name = entry.name
         if name in _OWN:
             continue
-        if name == _VTU and entry.is_dir() and not entry.is_symlink():
+        if name in _SUBDIRS and entry.is_dir() and not entry.is_symlink():
             for sub in sorted(entry.iterdir()):
-                rel = f"{_VTU}/{sub.name}"
+                rel = f"{name}/{sub.name}"
                 if is_output(rel) and sub.is_file() and not sub.is_symlink():
                     ours.append(sub)
                 else:
@@ -236,8 +241,9 @@ def clear_outputs(directory: str | os.PathLike) -> list[str]:
     ours, foreign = _entries(directory)
     for f in ours:
         f.unlink(missing_ok=True)
-    vtu = directory / _VTU
-    if vtu.is_dir() and not vtu.is_symlink():
-        with contextlib.suppress(OSError):
-            vtu.rmdir()  # kept when it holds foreign files
+    for name in _SUBDIRS:
+        sub = directory / name
+        if sub.is_dir() and not sub.is_symlink():
+            with contextlib.suppress(OSError):
+                sub.rmdir()  # kept when it holds foreign files
     return foreign

@@ -11,7 +11,11 @@ The output directory of ``pldem run`` holds (see ``docs/output.md``)::
     history.json            unit and meaning of every column of the two CSV files
     force_displacement.png  reaction against displacement of the loaded set
     result.pvd              ParaView collection, timestep = load factor
-    vtu/step_NNNNN.vtu      particles (vertex cells) and intact bonds (line cells)
+    vtu/step_NNNNN.vtu      particles (vertex cells) and intact bonds (line cells), points at
+                            the reference positions X (displacement u as point data)
+    broken.pvd              ParaView collection of the broken bonds
+    vtu/broken_NNNNN.vtu    bonds broken so far (line cells, their state at breaking)
+    exodus/step_NNNNN.e     the step's particles and bonds as Exodus II (output.format)
     checkpoint.npz          resume point (:mod:`pldem.checkpoint`)
 
 Every file is written through :func:`atomic_path`: into a temporary file in
@@ -43,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from .assembly import internal_force, pair_response
+from .bonds import CutCause
 from .case_schema import printable
 from .loading import Removal
 from .model import Model
@@ -62,8 +67,16 @@ HISTORY_LEAD = (
 )
 """First columns of ``history.csv``; the rest of :meth:`StepRecord.row` follows."""
 
-REMOVAL_COLUMNS = ("step", "bond", "i", "j", "load_factor", "stretch_ratio")
+REMOVAL_COLUMNS = ("step", "bond", "i", "j", "load_factor", "stretch_ratio", "strain_ratio")
 VTU_DIR = "vtu"
+EXODUS_DIR = "exodus"
+FORMATS = ("vtu", "exodus")
+"""Mesh formats of ``output.format``."""
+POINTS_NOTE = (
+    "points are the reference positions X (mm); the point array displacement is u, so the "
+    "deformed shape is X + u (ParaView: Warp By Vector on displacement, scale factor 1)"
+)
+"""What the points of the VTU files are: written into every VTU file as an XML comment."""
 COLUMNS_NAME = "history.json"
 """The sidecar of ``history.csv`` and ``removals.csv``: the unit and meaning of every column."""
 
@@ -121,6 +134,17 @@ _HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
         solver.newton.inertia; 0 otherwise)
     opening | length | controlled opening under opening control (the conjugate displacement w
         under load control past its switch); 0 otherwise
+    crack_length | length | length of the crack grown so far, from the broken nearest bonds: the
+        extent of their reference midpoints along their principal direction plus one particle
+        spacing (pre-cracks not counted; pldem.crack)
+    crack_area | area | crack area: crack_length x thickness in 2D; in 3D the extents plus one
+        spacing along the two principal directions multiplied
+    crack_tip_x | length | x of the crack tip: the end of the grown crack farthest from where it
+        started (0 before the crack)
+    crack_tip_y | length | y of the crack tip
+    crack_tip_z | length | z of the crack tip (3D)
+    energy_release_rate | energy/area | dissipated / crack_area: energy taken by fracture per unit
+        crack area, the mean G over the grown crack (0 before the crack)
     """
 )
 """Unit and meaning of the ``history.csv`` columns (docs/output.md)."""
@@ -137,7 +161,11 @@ _REMOVAL_MEANINGS: dict[str, tuple[str, str]] = _meanings(
     i | - | 0-based index of the first particle: the point index in the VTU files
     j | - | 0-based index of the second particle: the point index in the VTU files
     load_factor | - | load factor at the removal
-    stretch_ratio | - | s / s_d of the bond when removed (1 = peak force)
+    stretch_ratio | - | s / s_break when removed: the shifted distance s = r - r0 of the pair law
+        over its breaking value (s_d, the peak, for brittle bonds; > 1 at removal; 1/rho, about
+        0.78, at rest)
+    strain_ratio | - | (r - L) / (s_break - R) when removed: the bond's elongation over its
+        elongation at breaking (0 at rest, 1 at breaking), as the VTU cell array
     """
 )
 """Unit and meaning of the ``removals.csv`` columns."""
@@ -150,7 +178,9 @@ UNDOCUMENTED = "(undocumented)"
 
 def _unit(kind: str, units: Mapping[str, str]) -> str:
     length, force = units.get("length", "mm"), units.get("force", "N")
-    return {"length": length, "force": force, "energy": f"{force} {length}"}.get(kind, kind)
+    named = {"length": length, "force": force, "energy": f"{force} {length}"}
+    named |= {"area": f"{length}^2", "energy/area": f"{force}/{length}"}
+    return named.get(kind, kind)
 
 
 def column_meaning(name: str, units: Mapping[str, str]) -> dict[str, str]:
@@ -329,10 +359,27 @@ def history_text(rows: Sequence[Mapping[str, object]]) -> str:
     return csv_text(rows, columns)
 
 
-def removals_text(removals: Sequence[Removal]) -> str:
-    """``removals.csv`` text, one row per removed bond."""
-    rows = [{c: getattr(r, c) for c in REMOVAL_COLUMNS} for r in removals]
-    return csv_text(rows, REMOVAL_COLUMNS)
+def strain_ratio(model: Model, bonds: ArrayLike, stretch_ratio: ArrayLike) -> Array:
+    """``(r - L) / (s_break - R)`` [k] of ``bonds`` from their ``s / s_break`` (0 at rest).
+
+    ``s = r - r0`` and ``r0 = L - R``, so ``s - R = r - L``: the elongation over the
+    elongation at breaking.
+    """
+    b = np.asarray(bonds, dtype=np.int64)
+    R, s_b = model.constants.R[b], model.constants.s_break[b]
+    return (np.asarray(stretch_ratio, dtype=float) * s_b - R) / (s_b - R)
+
+
+def removals_text(removals: Sequence[Removal], model: Model | None = None) -> str:
+    """``removals.csv`` text, one row per removed bond (``strain_ratio`` needs ``model``)."""
+    rows = [{c: getattr(r, c) for c in REMOVAL_COLUMNS[:-1]} for r in removals]
+    if model is not None and rows:
+        ratios = strain_ratio(
+            model, [r.bond for r in removals], [r.stretch_ratio for r in removals]
+        )
+        for row, q in zip(rows, ratios):
+            row["strain_ratio"] = float(q)
+    return csv_text(rows, REMOVAL_COLUMNS if model is not None else REMOVAL_COLUMNS[:-1])
 
 
 def read_csv_rows(path: str | os.PathLike) -> tuple[dict[str, Array], int]:
@@ -400,11 +447,17 @@ def _response_and_force(model: Model, state: State):
 
 
 def particle_damage(model: Model, intact: NDArray[np.bool_]) -> Array:
-    """Fraction [n] of each particle's initially bonded pairs that are broken (0..1)."""
+    """Fraction [n] of each particle's bonds that are broken or cut by a pre-crack (0..1).
+
+    A pair cut by a pre-crack (``CutCause.CRACK``) counts as a broken bond, so a
+    pre-crack shows as damage like a grown crack; pairs cut by holes, notches or the
+    outline are not bonds of the material and count neither way.
+    """
     n = model.particles.count
     pairs = model.pairs
-    bonded = pairs.bonded.astype(float)
-    broken = (pairs.bonded & ~intact).astype(float)
+    cracked = pairs.cut_by == CutCause.CRACK
+    bonded = (pairs.bonded | cracked).astype(float)
+    broken = ((pairs.bonded & ~intact) | cracked).astype(float)
     total = np.bincount(pairs.i, bonded, n) + np.bincount(pairs.j, bonded, n)
     lost = np.bincount(pairs.i, broken, n) + np.bincount(pairs.j, broken, n)
     return np.divide(lost, total, out=np.zeros(n), where=total > 0)
@@ -413,15 +466,18 @@ def particle_damage(model: Model, intact: NDArray[np.bool_]) -> Array:
 def state_mesh(model: Model, state: State):
     """The :class:`meshio.Mesh` of a state (all arrays built without Python loops).
 
-    Points are the current positions ``X + u`` padded to 3D (mm).  Cell blocks:
+    Points are the reference positions ``X`` padded to 3D (mm), the displacement
+    ``u`` a point array (:data:`POINTS_NOTE`: ParaView's Warp By Vector on it
+    gives the deformed shape, as for Peridigm and MOOSE output).  Cell blocks:
     ``vertex`` (one per particle) and ``line`` (one per intact bond).  Point
     data: ``displacement`` [n, 3] (mm), ``force`` [n, 3] (internal force, N),
     ``reaction`` [n, 3] (internal less prescribed force on prescribed DOFs, 0 elsewhere, N),
     ``external_force`` [n, 3] (the prescribed forces at the state's load factor, N),
     ``damage`` [n], ``fragment`` [n] (int), ``active`` [n] (int), ``radius``
     [n] (mm) and ``stress_<ij>`` [n] (virial stress, MPa).  Cell data:
-    ``stretch_ratio`` (``s / s_d``) and ``force`` (pair force, N) on lines,
-    zeros on vertices (meshio needs a value per cell of every block).
+    ``strain_ratio`` (``(r - L) / (s_break - R)``: 0 at rest, 1 at breaking) and
+    ``force`` (pair force, N) on lines, zeros on vertices (meshio needs a value per
+    cell of every block).
     """
     import meshio
 
@@ -444,26 +500,95 @@ def state_mesh(model: Model, state: State):
     }
     for name, values in voigt_components(particle_stress(model, resp)).items():
         point_data[f"stress_{name}"] = values
+    c = model.constants
     bonds = np.flatnonzero(state.intact)
     lines = np.stack([model.pairs.i[bonds], model.pairs.j[bonds]], axis=1)
     cells = [("vertex", np.arange(n, dtype=np.int64)[:, None]), ("line", lines)]
     cell_data = {
-        "stretch_ratio": [np.zeros(n), resp.s[bonds] / model.constants.s_d[bonds]],
+        "strain_ratio": [
+            np.zeros(n),
+            (resp.s[bonds] - c.R[bonds]) / (c.s_break[bonds] - c.R[bonds]),
+        ],
         "force": [np.zeros(n), resp.F[bonds]],
     }
-    points = _pad3(model.particles.positions + state.u)
+    points = _pad3(model.particles.positions)
     return meshio.Mesh(points, cells, point_data=point_data, cell_data=cell_data)
 
 
-def write_vtu(path: str | os.PathLike, mesh) -> None:
-    """Write a mesh as VTU (binary, compressed) atomically."""
+def broken_mesh(model: Model, state: State, removals: Sequence[Removal]):
+    """The :class:`meshio.Mesh` of the bonds broken up to ``state``: their state at breaking.
+
+    Points and ``displacement`` as in :func:`state_mesh` (reference positions, the
+    same point order), one ``line`` cell per removal of a step up to
+    ``state.step``, in removal order.  Cell data: ``broken_step`` (the step of
+    the removal), ``broken_load_factor``, ``stretch_ratio`` and ``strain_ratio``
+    at the removal (``removals.csv``), ``bond`` (index in ``Model.pairs``).  The
+    crack trace is the cells' midpoints (ParaView: Cell Centers).
+    """
     import meshio
 
-    check_finite_arrays({"points": mesh.points, **mesh.point_data}, f"VTU {path}")
+    done = [r for r in removals if r.step <= state.step]
+    bond = np.array([r.bond for r in done], dtype=np.int64)
+    stretch = np.array([r.stretch_ratio for r in done], dtype=float)
+    lines = np.stack([model.pairs.i[bond], model.pairs.j[bond]], axis=1).astype(np.int64)
+    cell_data = {
+        "broken_step": [np.array([r.step for r in done], dtype=np.int64)],
+        "broken_load_factor": [np.array([r.load_factor for r in done], dtype=float)],
+        "stretch_ratio": [stretch],
+        "strain_ratio": [strain_ratio(model, bond, stretch)],
+        "bond": [bond],
+    }
+    return meshio.Mesh(
+        _pad3(model.particles.positions),
+        [("line", lines)],
+        point_data={"displacement": _pad3(state.u)},
+        cell_data=cell_data,
+    )
+
+
+def broken_vtu_name(step: int) -> str:
+    """Path of a step's broken-bond VTU file relative to the output directory."""
+    return f"{VTU_DIR}/broken_{step:05d}.vtu"
+
+
+def exodus_name(step: int) -> str:
+    """Path of a step's Exodus II file relative to the output directory."""
+    return f"{EXODUS_DIR}/step_{step:05d}.e"
+
+
+def _check_mesh(mesh, what: str) -> None:
+    check_finite_arrays({"points": mesh.points, **mesh.point_data}, what)
     for name, blocks in mesh.cell_data.items():
-        check_finite_arrays({name: np.concatenate([np.ravel(b) for b in blocks])}, f"VTU {path}")
+        if blocks and sum(np.size(b) for b in blocks):
+            check_finite_arrays({name: np.concatenate([np.ravel(b) for b in blocks])}, what)
+
+
+def write_vtu(path: str | os.PathLike, mesh) -> None:
+    """Write a mesh as VTU (binary, compressed) atomically, noting what its points are."""
+    import meshio
+
+    _check_mesh(mesh, f"VTU {path}")
     with atomic_path(path, suffix=".vtu") as tmp:
         meshio.write(tmp, mesh, file_format="vtu")
+        raw = tmp.read_bytes()
+        note = f"<!--pldem: {POINTS_NOTE}-->\n".encode()
+        head = raw.find(b"<UnstructuredGrid")
+        tmp.write_bytes(raw[:head] + note + raw[head:] if head >= 0 else raw)
+
+
+def write_exodus(path: str | os.PathLike, mesh) -> None:
+    """Write a mesh as Exodus II atomically (point data and cell blocks; needs netCDF4).
+
+    meshio's Exodus writer keeps the points, the cell blocks and the point data
+    (vectors as vectors); cell data is not written.
+    """
+    import meshio
+
+    _check_mesh(mesh, f"Exodus {path}")
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    plain = meshio.Mesh(mesh.points, mesh.cells, point_data=mesh.point_data)
+    with atomic_path(path, suffix=".e") as tmp:
+        meshio.write(tmp, plain, file_format="exodus")
 
 
 class BackgroundWriter:

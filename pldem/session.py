@@ -47,6 +47,7 @@ from .checkpoint import (
     previous_path,
     save_checkpoint,
 )
+from .crack import crack_columns
 from .equilibrium import NewtonReport, make_equilibrium
 from .files import UnusableFileError, read_text
 from .loading import LoadHistoryRunner, StepRecord
@@ -63,13 +64,17 @@ from .outdir import (
 )
 from .output import (
     COLUMNS_NAME,
+    EXODUS_DIR,
     VTU_DIR,
     AtomicLogHandler,
     BackgroundWriter,
     PvdEntry,
     atomic_write,
+    broken_mesh,
+    broken_vtu_name,
     check_finite_row,
     columns_text,
+    exodus_name,
     history_columns,
     history_text,
     peak_load,
@@ -78,6 +83,7 @@ from .output import (
     removals_text,
     state_mesh,
     vtu_name,
+    write_exodus,
     write_vtu,
 )
 from .overrides import Override, apply_overrides, override_text, parse_overrides
@@ -457,6 +463,8 @@ class RunSession:
         self.fingerprint = fingerprint(self.model, self.targets, run_options(job.setup))
         self.rows: list[dict] = []
         self.vtu: list[PvdEntry] = []
+        self.formats = job.case.output.formats
+        self._broken: list[int] = []  # pair indices of the removals, in order (crack columns)
         self.last_written_step = -1
         self.resume_point: ResumePoint | None = None
         self._saved_point: ResumePoint | None = None
@@ -528,6 +536,13 @@ class RunSession:
             solver=rp.solver,
         )
 
+    def crack_row(self, state: State) -> dict[str, float]:
+        """The crack columns of ``state``'s history row (:func:`pldem.crack.crack_columns`)."""
+        removals = self.runner.removals
+        self._broken.extend(r.bond for r in removals[len(self._broken) :])
+        bonds = np.asarray(self._broken[: len(removals)], dtype=np.int64)
+        return crack_columns(self.model, bonds, state.dissipated)
+
     # -- writes ---------------------------------------------------------------
     def write_vtu(self, state: State) -> None:
         """Queue the VTU of ``state`` (gathered: collective); :meth:`flush` waits for it."""
@@ -537,7 +552,12 @@ class RunSession:
             mesh = state_mesh(self.model, gstate)
             if self.owners is not None:  # distributed: which rank computed each particle
                 mesh.point_data["rank"] = self.owners
-            self.writer.submit(write_vtu, self.out / name, mesh)
+            if "vtu" in self.formats:
+                self.writer.submit(write_vtu, self.out / name, mesh)
+                broken = broken_mesh(self.model, gstate, self.runner.removals)
+                self.writer.submit(write_vtu, self.out / broken_vtu_name(state.step), broken)
+            if "exodus" in self.formats:
+                self.writer.submit(write_exodus, self.out / exodus_name(state.step), mesh)
         self.vtu.append(PvdEntry(state.step, float(state.load_factor), name))
         self.last_written_step = state.step
 
@@ -554,9 +574,13 @@ class RunSession:
             self._columns_written = columns
         # removals of converged steps only: a step cut short by an interrupt has appended some
         atomic_write(
-            self.out / "removals.csv", removals_text(self.runner.removals[: self.n_removals])
+            self.out / "removals.csv",
+            removals_text(self.runner.removals[: self.n_removals], self.model),
         )
-        atomic_write(self.out / "result.pvd", pvd_text(self.vtu))
+        if "vtu" in self.formats:
+            atomic_write(self.out / "result.pvd", pvd_text(self.vtu))
+            broken = [PvdEntry(e.step, e.load_factor, broken_vtu_name(e.step)) for e in self.vtu]
+            atomic_write(self.out / "broken.pvd", pvd_text(broken))
         moved = self.resume_point is not self._saved_point
         if force or moved:
             # an unmoved point is rewritten in place (status only): the previous file
@@ -676,7 +700,7 @@ class RunSession:
         ck = self.job.checkpoint
         if ck is None:
             st = self.runner.state
-            self.rows = [self.runner.record(st, 0, 0, 0, 0).row()]
+            self.rows = [self.runner.record(st, 0, 0, 0, 0).row() | self.crack_row(st)]
             self.write_vtu(st)
             self.mark(st)
             return
@@ -687,11 +711,12 @@ class RunSession:
         self._saved_point = None
         if self.root:
             # VTUs past the checkpoint (and temporaries of a killed write) are recomputed
-            pattern = re.compile(r"step_(\d+)\.vtu$")
-            for d in (self.out, self.out / VTU_DIR):
+            pattern = re.compile(r"(?:step|broken)_(\d+)\.(?:vtu|e)$")
+            for d in (self.out, self.out / VTU_DIR, self.out / EXODUS_DIR):
                 for f in d.glob(".*.tmp"):
                     f.unlink(missing_ok=True)
-            for f in (self.out / VTU_DIR).glob("step_*.vtu"):
+            stale = [*(self.out / VTU_DIR).glob("*_*.vtu"), *(self.out / EXODUS_DIR).glob("*.e")]
+            for f in stale:
                 mt = pattern.search(f.name)
                 if mt and int(mt.group(1)) > ck.state.step:
                     f.unlink(missing_ok=True)
@@ -785,7 +810,7 @@ class RunSession:
 
                 for rec, st in self.runner.steps(on_event):
                     with self.guard.critical():
-                        row = rec.row()
+                        row = rec.row() | self.crack_row(st)
                         check_finite_row(row, f"step {rec.step}")  # a NaN is never written
                         last = st
                         self.rows.append(row)

@@ -488,8 +488,10 @@ class OneOf(Spec):
     def check(self, value: Any, key: str) -> Any:
         """Return the value normalised, or raise :class:`CaseError` naming ``key``."""
         for opt in self.options:
-            if (isinstance(opt, String) and isinstance(value, str)) or (
-                isinstance(opt, Table) and isinstance(value, dict)
+            if (
+                (isinstance(opt, String) and isinstance(value, str))
+                or (isinstance(opt, Table) and isinstance(value, dict))
+                or (isinstance(opt, StringList) and isinstance(value, list))
             ):
                 return opt.check(value, key)
         kinds = " or ".join(o.kind for o in self.options)

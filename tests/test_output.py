@@ -12,6 +12,7 @@ from _builders import tension_plate
 from _runs import write_case
 
 from pldem import LoadHistoryRunner
+from pldem.bonds import CutCause
 from pldem.checkpoint import (
     Checkpoint,
     CheckpointError,
@@ -134,15 +135,19 @@ def broken_state():
 
 
 def test_damage_counts_broken_initial_bonds(broken_state):
+    """Broken bonds and pairs cut by the pre-crack over bonds and cut pairs (docs/output.md)."""
     model, state = broken_state
     d = particle_damage(model, state.intact)
     p = model.pairs
+    cracked = p.cut_by == CutCause.CRACK
+    assert cracked.any()
     expected = np.zeros(model.particles.count)
     for k in range(model.particles.count):  # reference by brute force (test only)
         mine = (p.i == k) | (p.j == k)
-        bonded = mine & p.bonded
-        if bonded.any():
-            expected[k] = np.count_nonzero(bonded & ~state.intact) / np.count_nonzero(bonded)
+        bonds = mine & (p.bonded | cracked)
+        if bonds.any():
+            lost = mine & ((p.bonded & ~state.intact) | cracked)
+            expected[k] = np.count_nonzero(lost) / np.count_nonzero(bonds)
     np.testing.assert_allclose(d, expected, rtol=0, atol=1e-15)
     assert d.max() > 0
 
@@ -153,9 +158,8 @@ def test_vtu_round_trip(broken_state, tmp_path):
     write_vtu(path, state_mesh(model, state))
     mesh = meshio.read(path)
     n, dim = model.particles.count, model.dim
-    np.testing.assert_allclose(
-        mesh.points[:, :dim], model.particles.positions + state.u, rtol=1e-15
-    )
+    # reference positions, the displacement a point array (Warp By Vector adds it once)
+    np.testing.assert_array_equal(mesh.points[:, :dim], model.particles.positions)
     np.testing.assert_array_equal(mesh.points[:, dim:], 0.0)
     blocks = {c.type: c.data for c in mesh.cells}
     assert blocks["vertex"].shape == (n, 1)
@@ -177,13 +181,15 @@ def test_vtu_round_trip(broken_state, tmp_path):
     np.testing.assert_array_equal(pd["stress_xy"], sigma[:, 0, 1])
     resp = state.response
     line = [k for k, c in enumerate(mesh.cells) if c.type == "line"][0]
+    c = model.constants
     np.testing.assert_array_equal(
-        mesh.cell_data["stretch_ratio"][line], resp.s[bonds] / model.constants.s_d[bonds]
+        mesh.cell_data["strain_ratio"][line],
+        (resp.s[bonds] - c.R[bonds]) / (c.s_break[bonds] - c.R[bonds]),
     )
     np.testing.assert_array_equal(mesh.cell_data["force"][line], resp.F[bonds])
     assert np.all(mesh.cell_data["force"][1 - line] == 0.0)
     # the intact bonds are all below the peak after an equilibrated fracture step
-    assert mesh.cell_data["stretch_ratio"][line].max() <= 1.0 + 1e-12
+    assert mesh.cell_data["strain_ratio"][line].max() <= 1.0 + 1e-12
 
 
 def test_pvd_text_parses(tmp_path):
