@@ -169,7 +169,7 @@ def crack(directory: Path, png: Path, title: str, window: tuple | None = None) -
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    vtus = sorted((directory / "vtu").glob("*.vtu"))
+    vtus = sorted((directory / "vtu").glob("step_*.vtu"))
     if not vtus:
         return
     mesh = meshio.read(vtus[-1])

@@ -59,6 +59,7 @@ OUTPUTS = (
     "vtu/broken_*.vtu",
     "exodus/step_*.e",
     "exodus/.*.tmp",
+    "crack.png",
 )
 """Relative paths (fnmatch patterns) of everything pldem writes in an output directory."""
 _OWN = (LOCK_NAME, MANIFEST_NAME)

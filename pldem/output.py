@@ -519,28 +519,39 @@ def broken_mesh(model: Model, state: State, removals: Sequence[Removal]):
     """The :class:`meshio.Mesh` of the bonds broken up to ``state``: their state at breaking.
 
     Points and ``displacement`` as in :func:`state_mesh` (reference positions, the
-    same point order), one ``line`` cell per removal of a step up to
-    ``state.step``, in removal order.  Cell data: ``broken_step`` (the step of
-    the removal), ``broken_load_factor``, ``stretch_ratio`` and ``strain_ratio``
-    at the removal (``removals.csv``), ``bond`` (index in ``Model.pairs``).  The
-    crack trace is the cells' midpoints (ParaView: Cell Centers).
+    same point order).  Cell blocks: ``vertex`` (one per particle, so that the file
+    is valid before any bond broke) and, once a bond broke, ``line`` (one per
+    removal of a step up to ``state.step``, in removal order).  Cell data on the
+    lines: ``broken_step`` (the step of the removal), ``broken_load_factor``,
+    ``stretch_ratio`` and ``strain_ratio`` at the removal (``removals.csv``) and
+    ``bond`` (index in ``Model.pairs``); on the vertices ``broken_step`` and
+    ``bond`` are -1, the others 0.  The crack trace is the lines' midpoints
+    (ParaView: Cell Centers).
     """
     import meshio
 
+    n = model.particles.count
     done = [r for r in removals if r.step <= state.step]
     bond = np.array([r.bond for r in done], dtype=np.int64)
     stretch = np.array([r.stretch_ratio for r in done], dtype=float)
-    lines = np.stack([model.pairs.i[bond], model.pairs.j[bond]], axis=1).astype(np.int64)
-    cell_data = {
-        "broken_step": [np.array([r.step for r in done], dtype=np.int64)],
-        "broken_load_factor": [np.array([r.load_factor for r in done], dtype=float)],
-        "stretch_ratio": [stretch],
-        "strain_ratio": [strain_ratio(model, bond, stretch)],
-        "bond": [bond],
+    per_line = {
+        "broken_step": np.array([r.step for r in done], dtype=np.int64),
+        "broken_load_factor": np.array([r.load_factor for r in done], dtype=float),
+        "stretch_ratio": stretch,
+        "strain_ratio": strain_ratio(model, bond, stretch),
+        "bond": bond,
     }
+    on_vertex = {"broken_step": -1, "bond": -1}
+    cells = [("vertex", np.arange(n, dtype=np.int64)[:, None])]
+    cell_data = {k: [np.full(n, on_vertex.get(k, 0), dtype=v.dtype)] for k, v in per_line.items()}
+    if done:
+        lines = np.stack([model.pairs.i[bond], model.pairs.j[bond]], axis=1).astype(np.int64)
+        cells.append(("line", lines))
+        for k, v in per_line.items():
+            cell_data[k].append(v)
     return meshio.Mesh(
         _pad3(model.particles.positions),
-        [("line", lines)],
+        cells,
         point_data={"displacement": _pad3(state.u)},
         cell_data=cell_data,
     )
@@ -745,6 +756,37 @@ def plot_force_displacement(
     ax.set_ylabel("reaction (N)")
     ax.set_title(title or "force-displacement")
     ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, format="png")
+
+
+CRACK_COLUMNS = ("crack_length", "energy_release_rate")
+"""The ``history.csv`` columns :func:`plot_crack` draws (:mod:`pldem.crack`)."""
+
+
+def plot_crack(history: Mapping[str, Array], path: str | os.PathLike, title: str = "") -> None:
+    """Crack length (mm) and energy release rate (N/mm) against displacement, as a PNG.
+
+    Two panels sharing the displacement axis: ``crack_length`` above,
+    ``energy_release_rate`` below (``history.csv`` columns, :mod:`pldem.crack`).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    d = np.asarray(history["displacement"], dtype=float)
+    fig = Figure(figsize=(6.0, 5.6), dpi=120)
+    FigureCanvasAgg(fig)
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    top.plot(d, np.asarray(history["crack_length"], dtype=float), "-o", ms=2.5, lw=1.2)
+    top.set_ylabel("crack length (mm)")
+    top.set_title(title or "crack growth")
+    G = np.asarray(history["energy_release_rate"], dtype=float)
+    bottom.plot(d, G, "-o", ms=2.5, lw=1.2, color="tab:red")
+    bottom.set_ylabel("G = dissipated / crack area (N/mm)")
+    bottom.set_xlabel("displacement (mm)")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
     fig.tight_layout()
     with atomic_path(path, suffix=".png") as tmp:
         fig.savefig(tmp, format="png")

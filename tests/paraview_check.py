@@ -13,12 +13,13 @@ first mismatch:
 * the number of points equals the particle count (``--points``, default the
   rows of ``u`` in ``OUTDIR/checkpoint.npz``);
 * the point arrays (displacement, force, reaction, damage, fragment, radius,
-  stress_xx/yy/xy) and cell arrays (stretch_ratio, force) exist, with three
+  stress_xx/yy/xy) and cell arrays (strain_ratio, force) exist, with three
   components for the vectors;
 * the last step has vertex cells (one per particle) and line cells (bonds).
 
 Then renders the last time step, particles as points coloured by ``--color``
-(default ``damage``; ``--warp W`` magnifies displacements W times), to ``PNG``.
+(default ``damage``), at ``X + W u`` (the points are the reference positions
+``X``; Warp By Vector on ``displacement`` with ``--warp W``, default 1), to ``PNG``.
 This script runs inside pvpython, not in pytest; ``tests/test_paraview.py``
 drives it.
 """
@@ -42,7 +43,7 @@ POINT_ARRAYS = {
     "stress_yy": 1,
     "stress_xy": 1,
 }
-CELL_ARRAYS = {"stretch_ratio": 1, "force": 1}
+CELL_ARRAYS = {"strain_ratio": 1, "force": 1}
 
 
 class CheckError(Exception):
@@ -146,10 +147,10 @@ def render(pv, reader, time: float, args: argparse.Namespace) -> None:
     # only the particles (vertex cells): drawn bonds would hide the crack at this scale
     shown = pv.ExtractCellsByType(Input=reader)
     shown.CellTypes = ["Vertex"]
-    if args.warp != 1.0:
-        # points already sit at X + u; adding (warp - 1) u draws X + warp u
-        shown = pv.WarpByVector(Input=shown, Vectors=["POINTS", "displacement"])
-        shown.ScaleFactor = args.warp - 1.0
+    # the points are the reference positions X (the VTU's note): warping by the
+    # displacement once draws the deformed shape, by W magnifies it
+    shown = pv.WarpByVector(Input=shown, Vectors=["POINTS", "displacement"])
+    shown.ScaleFactor = args.warp
     display = pv.Show(shown, view)
     display.SetRepresentationType("Points")
     display.PointSize = args.point_size

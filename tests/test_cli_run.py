@@ -76,7 +76,7 @@ def test_removals_match_history(coarse_run):
 def test_pvd_lists_every_vtu_with_increasing_times(coarse_run):
     _, _, out = coarse_run
     entries = read_pvd(out / "result.pvd")
-    files = sorted(p.relative_to(out).as_posix() for p in (out / "vtu").glob("*.vtu"))
+    files = sorted(p.relative_to(out).as_posix() for p in (out / "vtu").glob("step_*.vtu"))
     assert [f for _, f in entries] == files
     assert len(entries) == 101  # every = 1: steps 0..100
     times = np.array([t for t, _ in entries])

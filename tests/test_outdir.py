@@ -46,7 +46,7 @@ def _assert_consistent(out: Path, case: Path, steps: int) -> None:
     h = read_csv_columns(out / "history.csv")
     assert h["step"].tolist() == list(range(steps + 1))
     listed = sorted(f for _, f in read_pvd(out / "result.pvd"))
-    on_disk = sorted(p.relative_to(out).as_posix() for p in (out / "vtu").glob("*.vtu"))
+    on_disk = sorted(p.relative_to(out).as_posix() for p in (out / "vtu").glob("step_*.vtu"))
     assert listed == on_disk
     assert not (out / outdir.LOCK_NAME).exists()  # released at exit
 

@@ -5,7 +5,8 @@ file, see :mod:`pldem.output`); rows of a file cut short (a partial copy) are
 skipped with a warning and the complete rows plotted.  ``--reference`` overlays
 a measured curve (a CSV with a header whose first two columns are displacement
 in mm and load in N, e.g. ``../shared/experiments/winkler_l_panel_series_a.csv``);
-the run is then drawn in the curve's sign convention.  Exit 0 when the PNG is
+the run is then drawn in the curve's sign convention.  ``--crack`` plots crack
+length and energy release rate instead (``DIR/crack.png``).  Exit 0 when the PNG is
 written, 2 with one ``pldem: error:`` line when ``DIR`` holds no usable history
 or the reference cannot be read.
 """
@@ -18,7 +19,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..files import UnusableFileError, check_regular
-from ..output import plot_force_displacement, read_csv_rows, read_reference_curve
+from ..output import (
+    CRACK_COLUMNS,
+    plot_crack,
+    plot_force_displacement,
+    read_csv_rows,
+    read_reference_curve,
+)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -35,6 +42,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--reference",
         metavar="CSV",
         help="measured curve to overlay: CSV with a header, columns displacement (mm), load (N)",
+    )
+    p.add_argument(
+        "--crack",
+        action="store_true",
+        help="plot crack length and energy release rate against displacement "
+        "(default PNG DIR/crack.png)",
     )
     return p
 
@@ -92,9 +105,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             message = " ".join(str(getattr(exc, "strerror", None) or exc).split())
             print(f"pldem: error: --reference {args.reference}: {message}", file=sys.stderr)
             return 2
-    png = Path(args.output) if args.output else directory / "force_displacement.png"
+    if args.crack and not all(c in cols for c in CRACK_COLUMNS):
+        print(f"pldem: error: {history} has no crack columns (an older pldem?)", file=sys.stderr)
+        return 2
+    default = "crack.png" if args.crack else "force_displacement.png"
+    png = Path(args.output) if args.output else directory / default
     try:
-        plot_force_displacement(cols, png, _title(directory), reference)
+        if args.crack:
+            plot_crack(cols, png, _title(directory))
+        else:
+            plot_force_displacement(cols, png, _title(directory), reference)
     except OSError as exc:
         print(f"pldem: error: cannot write {png}: {exc.strerror or exc}", file=sys.stderr)
         return 2
