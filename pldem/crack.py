@@ -7,19 +7,22 @@ the bonds removed so far (pre-cracks are not counted: they are the case's, not
 the run's).  The crack is traced by the reference midpoints of the broken
 *nearest* bonds (reference length at most :data:`NEAREST` particle spacings:
 on a square lattice the sides and diagonals of the cells), which lie on the
-crack where it crosses them.  Each midpoint stands for a piece of crack one
-spacing ``h`` long, so
+crack where it crosses them.  The crossings of the bond families interleave at
+about half a spacing ``h`` along a crack, so each midpoint stands for a piece of
+crack ``h / 2`` long:
 
 * ``crack_length`` (2D) is the extent of the midpoints along their principal
-  direction (the largest-variance axis) plus ``h``: a straight crack of length
-  ``a`` on a lattice measures ``a`` within a spacing, a curved one its length
-  projected on its mean direction (a lower bound of its arc length);
+  direction (the largest-variance axis) plus ``h / 2``: a straight crack of
+  length ``a`` on a lattice measures ``a`` within a spacing (within half a
+  spacing on the square and triangular lattices, ``tests/test_crack_output.py``),
+  a curved one its length projected on its mean direction (less than its arc
+  length);
 * ``crack_area`` is ``crack_length x thickness`` in 2D and, in 3D, the
-  product of the extents plus ``h`` along the two principal directions (a
+  product of the extents plus ``h / 2`` along the two principal directions (a
   planar crack's bounding rectangle in its plane);
 * the tip is the end of the crack farthest from where it started: the extreme
   midpoint along the principal direction on the far side of the first broken
-  nearest bond, moved ``h / 2`` further along that direction;
+  nearest bond, moved ``h / 4`` further along that direction;
 * ``energy_release_rate`` is ``dissipated / crack_area``: the energy taken by
   fracture per unit crack area (N/mm for mm and N), 0 before the crack.
 """
@@ -61,16 +64,17 @@ def crack_geometry(points: Array, spacing: float, thickness: float = 1.0) -> dic
     # principal directions: right singular vectors, largest variance first
     _, _, axes = np.linalg.svd(offsets, full_matrices=True)
     along = offsets @ axes[0]
-    extent = float(along.max() - along.min()) + spacing
+    piece = 0.5 * spacing  # the crack length one crossing stands for
+    extent = float(along.max() - along.min()) + piece
     lo, hi = int(np.argmin(along)), int(np.argmax(along))
     # the end away from the crack's start (the first point); ties go to +direction
     far, sign = (hi, 1.0) if along[0] - along[lo] <= along[hi] - along[0] else (lo, -1.0)
-    tip = points[far] + sign * 0.5 * spacing * axes[0]
+    tip = points[far] + sign * 0.5 * piece * axes[0]
     if dim == 2:
         area = extent * thickness
     else:
         across = offsets @ axes[1]
-        area = extent * (float(across.max() - across.min()) + spacing)
+        area = extent * (float(across.max() - across.min()) + piece)
     return {"crack_length": extent, "crack_area": area, **_tip(tip)}
 
 

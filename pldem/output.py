@@ -135,10 +135,10 @@ _HISTORY_MEANINGS: dict[str, tuple[str, str]] = _meanings(
     opening | length | controlled opening under opening control (the conjugate displacement w
         under load control past its switch); 0 otherwise
     crack_length | length | length of the crack grown so far, from the broken nearest bonds: the
-        extent of their reference midpoints along their principal direction plus one particle
-        spacing (pre-cracks not counted; pldem.crack)
-    crack_area | area | crack area: crack_length x thickness in 2D; in 3D the extents plus one
-        spacing along the two principal directions multiplied
+        extent of their reference midpoints along their principal direction plus half a
+        particle spacing (pre-cracks not counted; pldem.crack)
+    crack_area | area | crack area: crack_length x thickness in 2D; in 3D the extents plus half
+        a spacing along the two principal directions multiplied
     crack_tip_x | length | x of the crack tip: the end of the grown crack farthest from where it
         started (0 before the crack)
     crack_tip_y | length | y of the crack tip
