@@ -158,7 +158,7 @@ class StepRecord:
 
 @dataclass(frozen=True)
 class Removal:
-    """A bond removal: load step, pair index, particles, load factor, ``s / s_d``."""
+    """A bond removal: load step, pair index, particles, load factor, ``s / s_break``."""
 
     step: int
     bond: int
