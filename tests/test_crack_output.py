@@ -113,3 +113,19 @@ def test_softening_strip_gives_g_close_to_gf_and_the_ligament_length():
     assert abs(cols["crack_length"] - (x1 - x0)) <= 0.5 * model.particles.spacing, cols
     assert abs(cols["crack_tip_y"] - y_c) <= 0.5 * model.particles.spacing
     assert cols["energy_release_rate"] == pytest.approx(0.0125, rel=0.03)
+
+
+@pytest.mark.parametrize(("a", "b"), [(6.0, 5.0), (8.3, 3.4)])
+def test_planar_3d_crack_area_within_half_a_spacing_of_each_side(a, b):
+    """A rectangular a x b crack cut through a simple cubic lattice (spacing 1): the area
+    within (a + b) h / 2 of a b (measured: 32.3 for 30, 29.9 for 28.2)."""
+    particles = lattice_box("simple_cubic", (0.0, 0.0, 0.0), (12.0, 12.0, 12.0), 1.0)
+    law = LennardJonesLaw(1.0, 2.0, 1e-3)
+    model = build_model(particles, find_pairs(particles, 5.0), law, [])
+    z = 5.73
+    poly = np.array([[3.1, 3.1, z], [3.1 + a, 3.1, z], [3.1 + a, 3.1 + b, z], [3.1, 3.1 + b, z]])
+    x, p = particles.positions, model.pairs
+    cut = np.flatnonzero(crosses_any(x[p.i], x[p.j], [poly]))
+    cols = crack_columns(model, cut, dissipated=1.0)
+    assert abs(cols["crack_area"] - a * b) <= 0.5 * (a + b), cols
+    assert abs(cols["crack_tip_z"] - z) <= 0.5
