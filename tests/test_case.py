@@ -159,7 +159,7 @@ def test_defaults_are_filled_in():
     }
     assert d["solver"]["linear"] == "auto"
     assert d["solver"]["newton"]["tangent"] == "exact"
-    assert d["output"] == {"directory": "out/small", "every": 1}
+    assert d["output"] == {"directory": "out/small", "every": 1, "format": "vtu"}
     assert d["geometry"]["origin"] == [0.0, 0.0]
     assert d["units"] == {"length": "mm", "force": "N", "stress": "MPa"}
     assert isinstance(case, Case) and case.source == "cases/small.toml"
