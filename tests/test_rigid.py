@@ -9,6 +9,8 @@ a held platen stops a body pushed onto it; bad tables fail with one line.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -159,3 +161,41 @@ def test_bad_rigid_bodies_name_key_and_value(tmp_path, capsys, change, key):
     err = capsys.readouterr().err
     assert key in err and err.count("\n") == 1 and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+def test_brazilian_disc_splits_along_the_loaded_diameter(tmp_path):
+    """``cases/brazilian_disc.toml`` as shipped (about 15 s): the first bond breaks at the
+    centre at 2 P / (pi D t) = 1.207 f_t (1.08 f_t at the centre by Hondros' solution for
+    the 32.5-degree loading arc), and one cascade splits the disc along the diameter."""
+    import csv
+    import math
+
+    from pldem.output import read_csv_columns
+
+    case = Path(__file__).resolve().parent.parent / "cases" / "brazilian_disc.toml"
+    assert main(["run", str(case), "-o", str(tmp_path / "out"), "-q"]) == 0
+    h = read_csv_columns(tmp_path / "out" / "history.csv")
+    first = int(np.flatnonzero(h["broken_bonds"] > 0)[0])
+    P = abs(h["reaction_before_fracture"][first])
+    D, t, ft = 50.0, 1.0, 3.0
+    ratio = 2 * P / (math.pi * D * t) / ft
+    alpha = math.asin(7.0 / 25.0)
+    hondros = ratio * (math.sin(2 * alpha) - alpha) / alpha
+    print(P, ratio, hondros)
+    assert 1.1 < ratio < 1.3  # measured 1.207
+    assert abs(hondros - 1.0) < 0.1  # measured 1.08
+    # the platens' reactions balance; the symmetry support carries nothing
+    np.testing.assert_allclose(
+        h["reaction_top_platen_y"], -h["reaction_bottom_platen_y"], atol=1e-8
+    )
+    assert np.abs(h["reaction_centre_y"]).max() < 1e-9 * P
+    setup = build_setup(parse_case(case.read_text()))
+    x = setup.model.particles.positions
+    with open(tmp_path / "out" / "removals.csv") as f:
+        rows = [r for r in csv.DictReader(f) if int(r["step"]) == int(h["step"][first])]
+    i = np.array([int(r["i"]) for r in rows])
+    j = np.array([int(r["j"]) for r in rows])
+    mid = 0.5 * (x[i] + x[j])
+    assert np.linalg.norm(mid[0]) <= 1.0  # the first bond: at the centre
+    assert np.abs(mid[:, 0]).max() <= 2.5  # the crack: along the loaded diameter
+    assert mid[:, 1].min() < -14 and mid[:, 1].max() > 14  # measured -16 .. 16
