@@ -1016,6 +1016,27 @@ _GEOMETRY = Table(
     rule=_geometry_rule,
 )
 
+
+def _displacement_key(meaning: str) -> Key:
+    """A ``{x = , y = , z = }`` table of displacements at full load (mm; z in 3D only)."""
+    return Key(
+        Table(
+            {
+                c: Key(
+                    Number(),
+                    ABSENT,
+                    "mm",
+                    f"{c} displacement at full load" + (" (3D only)" if c == "z" else ""),
+                )
+                for c in COMPONENTS
+            }
+        ),
+        {},
+        "mm",
+        meaning,
+    )
+
+
 _SUPPORT = Table(
     {
         "name": Key(
@@ -1039,21 +1060,8 @@ _SUPPORT = Table(
             "",
             'components held at zero (`"z"` in 3D only)',
         ),
-        "displacement": Key(
-            Table(
-                {
-                    c: Key(
-                        Number(),
-                        ABSENT,
-                        "mm",
-                        f"{c} displacement at full load" + (" (3D only)" if c == "z" else ""),
-                    )
-                    for c in COMPONENTS
-                }
-            ),
-            {},
-            "mm",
-            "prescribed displacement at full load (load factor 1), by component",
+        "displacement": _displacement_key(
+            "prescribed displacement at full load (load factor 1), by component"
         ),
     },
     rule=_support_rule,
@@ -1079,21 +1087,8 @@ _RIGID = Table(
         "point": Key(Point(), REQUIRED, "mm", "the centre of its contact surface"),
         "normal": Key(Point(), REQUIRED, "-", "normal pointing from the platen into the body"),
         "width": Key(POSITIVE, REQUIRED, "mm", "length (2D) or side (3D) of the platen"),
-        "displacement": Key(
-            Table(
-                {
-                    c: Key(
-                        Number(),
-                        ABSENT,
-                        "mm",
-                        f"{c} displacement at full load" + (" (3D only)" if c == "z" else ""),
-                    )
-                    for c in COMPONENTS
-                }
-            ),
-            {},
-            "mm",
-            "the platen's displacement at full load, by component; omitted ones are held",
+        "displacement": _displacement_key(
+            "the platen's displacement at full load, by component; omitted ones are held"
         ),
     },
     rule=_rigid_rule,

@@ -18,7 +18,7 @@ from pldem.bonds import CutCause
 from pldem.case import build_setup, parse_case
 from pldem.cli import main
 
-BLOCK = """
+BODY = """
 [material]
 E = 2.0e4
 tensile_strength = 5.0
@@ -29,11 +29,15 @@ width = 10.0
 height = 10.0
 [potential]
 horizon = 5.0
-[[supports]]
+"""
+BLOCK = (
+    BODY
+    + """[[supports]]
 name = "bottom"
 region = "bottom"
 fixed = ["x", "y"]
 """
+)
 PLATEN = """
 [[rigid_bodies]]
 name = "platen"
@@ -110,18 +114,9 @@ def test_reaction_balances_the_support_and_the_energy_balance_closes():
 def test_a_held_platen_stops_the_body():
     """The block pushed down by its top row onto a held platen under it (the top row
     holds the rigid modes): the platen takes the load, without it nothing would."""
-    text = """
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-spacing = 1.0
-[geometry]
-width = 10.0
-height = 10.0
-[potential]
-horizon = 5.0
-[[supports]]
+    text = (
+        BODY
+        + """[[supports]]
 name = "top"
 region = "top"
 fixed = ["x"]
@@ -134,6 +129,7 @@ width = 20.0
 [loading]
 load_factors = [1e-4, 1.0]
 """
+    )
     setup = build_setup(parse_case(text))
     rec = setup.make_runner().run()
     top, base = rec[-1].reactions["top"][1], rec[-1].reactions["base"][1]
