@@ -306,6 +306,7 @@ def test_l_panel_outline_equals_the_notched_square_and_an_fe_solution():
         CutCause.HOLE: 0,
         CutCause.NOTCH: 0,
         CutCause.BOUNDARY: 5,
+        CutCause.RIGID: 0,
     }
     assert bonds_per_particle(m.particles, pairs).min() >= 5
 

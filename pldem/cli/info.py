@@ -125,7 +125,15 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     for cause, count in pairs.contact_only_by_cause().items():
         if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline or g.bodies) and count == 0:
             continue  # a rectangle/box has no boundary that could cut a bond
-        what = boundary if cause is CutCause.BOUNDARY else cause.name.lower()
+        if cause is CutCause.RIGID and count == 0:
+            continue  # no platen
+        what = (
+            boundary
+            if cause is CutCause.BOUNDARY
+            else "platen"
+            if cause is CutCause.RIGID
+            else cause.name.lower()
+        )
         t.add_row(f"    {what}", f"{count}")
     t.add_row("bonds per bulk particle", f"{cal.bonds_per_particle}")
     t.add_row(
