@@ -371,7 +371,8 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
     path.write_text(text)
     particles, pairs = build_body(parse_case(text))
     counts = pairs.contact_only_by_cause()
-    assert all(counts[c] > 0 for c in CutCause if c is not CutCause.NONE), counts
+    assert all(counts[c] > 0 for c in CutCause if c not in (CutCause.NONE, CutCause.RIGID)), counts
+    assert counts[CutCause.RIGID] == 0  # no platen
     assert sum(counts.values()) == int((~pairs.bonded).sum())
     x, i, j = particles.positions, pairs.i, pairs.j
     # the crack's pairs are the ones crossing it; the outline's those across the corner
@@ -386,6 +387,9 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
     assert cli.main(["info", str(path)]) == 0
     out = capsys.readouterr().out
     for cause, count in counts.items():
+        if cause is CutCause.RIGID:
+            assert "platen" not in out  # shown only with platens
+            continue
         name = "outline" if cause is CutCause.BOUNDARY else cause.name.lower()
         assert re.search(rf"\n    {name} +{count}\s", out), (name, count)
 
