@@ -195,3 +195,48 @@ def test_brazilian_disc_splits_along_the_loaded_diameter(tmp_path):
     assert np.linalg.norm(mid[0]) <= 1.0  # the first bond: at the centre
     assert np.abs(mid[:, 0]).max() <= 2.5  # the crack: along the loaded diameter
     assert mid[:, 1].min() < -14 and mid[:, 1].max() > 14  # measured -16 .. 16
+
+
+def test_a_3d_platen_is_a_square_grid_that_balances_the_support():
+    """3D: a 4 mm cube (simple cubic, spacing 1) pressed by a square platen of side 6 mm:
+    7 x 7 wall particles on the plane z = 4.5, contact with the 25 particles of the top
+    face only, and the platen's reaction is the support's."""
+    text = """
+[material]
+E = 2.0e4
+tensile_strength = 5.0
+[particles]
+arrangement = "simple_cubic"
+spacing = 1.0
+[geometry]
+dim = 3
+lower = [0.0, 0.0, 0.0]
+upper = [4.0, 4.0, 4.0]
+[potential]
+horizon = 5.0
+[[supports]]
+name = "bottom"
+region = "back"
+fixed = ["x", "y", "z"]
+[[rigid_bodies]]
+name = "platen"
+point = [2.0, 2.0, 4.5]
+normal = [0.0, 0.0, -1.0]
+width = 6.0
+displacement = { z = -1e-4 }
+[loading]
+steps = 2
+"""
+    setup = build_setup(parse_case(text))
+    model = setup.model
+    walls = model.constraints[-1]
+    assert walls.indices.size == 49
+    w = model.particles.positions[walls.indices]
+    np.testing.assert_allclose(w[:, 2], 5.0)  # centres a radius behind the surface
+    rigid = model.pairs.cut_by == CutCause.RIGID
+    touching = rigid & (model.constants.contact_gap == 0.0)
+    assert np.count_nonzero(touching) == 25
+    rec = setup.make_runner().run()
+    top, bottom = rec[-1].reactions["platen"][2], rec[-1].reactions["bottom"][2]
+    assert top > 0 > bottom or top < 0 < bottom
+    assert top == pytest.approx(-bottom, rel=1e-7)
