@@ -38,6 +38,8 @@ def coarse(text: str, spacing: float) -> str:
 # -- shipped cases -------------------------------------------------------------
 def test_there_are_shipped_cases():
     names = {p.stem for p in CASES}
+    for name, test in RUN_IN_FULL.items():  # each run as shipped by the test named
+        assert name in names and f"cases/{name}.toml" in (ROOT / test).read_text()
     assert {"cracked_plate", "uniaxial_plate", "plate_with_hole", "edge_crack_tension"} <= names
 
 
@@ -58,7 +60,14 @@ def test_shipped_case_parses_and_builds(path):
     assert case.title
 
 
-@pytest.mark.parametrize("path", CASES, ids=lambda p: p.stem)
+RUN_IN_FULL = {"brazilian_disc": "tests/test_rigid.py"}
+"""Cases whose geometry is tied to their spacing (the disc's flats are its lattice rows
+at 1 mm), so no coarse copy exists; the test named runs them as shipped."""
+
+
+@pytest.mark.parametrize(
+    "path", [p for p in CASES if p.stem not in RUN_IN_FULL], ids=lambda p: p.stem
+)
 def test_coarse_variant_of_shipped_case_runs(path):
     """A coarse copy of every shipped case takes its first load steps through the runner."""
     setup = build_setup(parse_case(coarse(path.read_text(), 2.0), path.name))
