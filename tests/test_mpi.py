@@ -290,12 +290,20 @@ def _stop_after(case: Path, out: Path, rows: int, sig: int, resume: bool) -> Non
         while _rows(out / "history.csv") < rows and proc.poll() is None:
             assert time.monotonic() < end, "run did not make progress"
             time.sleep(0.02)
-        if sig == signal.SIGKILL:
+        ranks = _children(proc.pid)
+        if sig == signal.SIGKILL:  # the ranks may have process groups of their own
+            for pid in ranks:
+                os.kill(pid, sig)
             os.killpg(proc.pid, sig)
         else:
-            for pid in _children(proc.pid):
+            for pid in ranks:
                 os.kill(pid, sig)
         proc.wait(timeout=120)
+        # mpirun may be reaped before its ranks: wait until none can still write a file
+        gone = time.monotonic() + 60
+        while any(Path(f"/proc/{pid}").exists() for pid in ranks):
+            assert time.monotonic() < gone, "a rank outlived mpirun"
+            time.sleep(0.02)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
@@ -315,7 +323,8 @@ def test_interrupt_kill_and_resume_give_the_serial_history(tmp_path):
     _stop_after(case, out, 40, signal.SIGKILL, resume=True)
     assert 40 <= _rows(out / "history.csv") < 121, "the kill should land mid-run"
     serially = tmp_path / "resumed_serially"  # the checkpoint holds the global state
-    shutil.copytree(out, serially)
+    # (a killed rank may leave the temporary file of an atomic write behind)
+    shutil.copytree(out, serially, ignore=shutil.ignore_patterns(".*.tmp"))
     for directory, n in ((out, 2), (serially, 1)):
         p = pldem_run(n, "--resume", "-o", str(directory))
         assert p.returncode == 0, p.stdout + p.stderr
