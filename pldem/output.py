@@ -723,13 +723,9 @@ def plot_force_displacement(
     [k]) if given, and the peaks; labels in the case's ``units``.  One run of
     :func:`pldem.plotting.force_displacement_figure`, whose contract this follows.
     """
-    from .plotting import RUN_LABEL, force_displacement_figure
+    from .plotting import RUN_LABEL, plot_runs
 
-    fig = force_displacement_figure(
-        [(RUN_LABEL, history)], title, reference, reference_label, units
-    )
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, format="png")
+    plot_runs([(RUN_LABEL, history)], path, title, reference, reference_label, units)
 
 
 CRACK_COLUMNS = ("crack_length", "energy_release_rate")

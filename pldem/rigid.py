@@ -82,8 +82,7 @@ def _tangents(normal: Array) -> Array:
 
 def wall_positions(plane: RigidPlane, spacing: float) -> Array:
     """Centres [k, dim] (mm) of a platen's wall particles, at ``spacing`` along it."""
-    n = np.asarray(plane.normal, dtype=float)
-    n = n / np.linalg.norm(n)
+    n = np.asarray(plane.normal, dtype=float)  # unit (the case normalises it)
     count = max(int(math.floor(plane.width / spacing + 1e-9)) + 1, 1)
     along = spacing * (np.arange(count) - 0.5 * (count - 1))
     tangents = _tangents(n)
@@ -138,8 +137,7 @@ def attach_planes(
     reach = horizon * 0.5 * (float(r.max()) + wall_radius) * (1.0 + 1e-9)
     near = tree.query_ball_point(walls, reach)
     j = np.repeat(np.arange(walls.shape[0]), [len(v) for v in near]) + particles.count
-    i = np.concatenate([np.asarray(v, dtype=np.int64) for v in near]) if len(near) else j[:0]
-    i = i.astype(np.int64)
+    i = np.concatenate([np.asarray(v, dtype=np.int64) for v in near])
     length = np.linalg.norm(walls[j - particles.count] - x[i], axis=1)
     keep = length <= horizon * 0.5 * (r[i] + wall_radius) * (1.0 + 1e-9)
     i, j, length = i[keep], j[keep], length[keep]

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _builders import SOLID_3D
 
 from pldem.bonds import CutCause
 from pldem.case import build_setup, parse_case
@@ -201,16 +202,9 @@ def test_a_3d_platen_is_a_square_grid_that_balances_the_support():
     """3D: a 4 mm cube (simple cubic, spacing 1) pressed by a square platen of side 6 mm:
     7 x 7 wall particles on the plane z = 4.5, contact with the 25 particles of the top
     face only, and the platen's reaction is the support's."""
-    text = """
-[material]
-E = 2.0e4
-tensile_strength = 5.0
-[particles]
-arrangement = "simple_cubic"
-spacing = 1.0
-[geometry]
-dim = 3
-lower = [0.0, 0.0, 0.0]
+    text = (
+        SOLID_3D
+        + """lower = [0.0, 0.0, 0.0]
 upper = [4.0, 4.0, 4.0]
 [potential]
 horizon = 5.0
@@ -227,6 +221,7 @@ displacement = { z = -1e-4 }
 [loading]
 steps = 2
 """
+    )
     setup = build_setup(parse_case(text))
     model = setup.model
     walls = model.constraints[-1]
