@@ -67,7 +67,7 @@ from .case_schema import (
     validate,
 )
 from .constraints import DirichletSet
-from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, plan_run
+from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, ExplicitSolver, plan_run
 from .equilibrium import NewtonOptions, OpeningControl
 from .files import MAX_CASE_BYTES, UnusableFileError, check_regular, read_text
 from .geometry import (
@@ -452,13 +452,14 @@ class Setup:
 
         ``load_factors`` replaces the targets (e.g. the first few); ``overrides``
         go to the runner (``equilibrium``, ``state``, ``removals``, ...).  With
-        ``dynamics``, a :class:`~pldem.dynamic_run.DynamicRunner` (serial only;
-        ``equilibrium`` then only says where the run is).
+        ``dynamics``, a :class:`~pldem.dynamic_run.DynamicRunner` (``equilibrium`` is then
+        an :class:`~pldem.dynamic_run.ExplicitSolver`, :func:`~pldem.dynamic_run.make_explicit`:
+        where the run is).
         """
         if self.dynamics is not None:
             eq = overrides.get("equilibrium")
-            if eq is not None and eq.share.distributed:
-                raise ValueError("a [dynamics] run is serial only; run it without mpirun")
+            if eq is not None and not isinstance(eq, ExplicitSolver):
+                raise TypeError("a [dynamics] run takes an ExplicitSolver (make_explicit)")
             return DynamicRunner(
                 self.model,
                 self.dynamics,
@@ -467,6 +468,7 @@ class Setup:
                 state=overrides.get("state"),
                 removals=overrides.get("removals"),
                 loaded=self.loaded_set,
+                equilibrium=eq,
             )
         kwargs: dict[str, Any] = dict(
             linear_solver=self.linear_solver,

@@ -18,7 +18,13 @@ checkpoint's solver snapshot, so ``--resume`` continues bit for bit.  The time s
 is fixed for the run (set from the undeformed stiffness), and so are the record
 steps: a resumed run takes exactly the steps of the uninterrupted one.
 
-Serial only (a distributed explicit run is not implemented).
+Under ``mpirun -n N`` the same runner runs on every rank over the rank's
+:class:`~pldem.share.Share` (:func:`make_explicit`: the partition and
+decomposition of the quasi-static run, and a ghost exchange instead of a
+tangent): each rank integrates the particles it owns, takes its ghosts'
+displacements from their owners every step, and reduces every global number;
+the checkpoint holds the global velocity, so a run may be resumed on another
+number of ranks.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ from .dynamics import DynamicsOptions, dof_masses, integrate, stable_time_step
 from .loading import FractureOptions, LoadHistoryRunner, Removal, StepDiagnostics, StepRecord
 from .model import Model
 from .options import Options, option
-from .share import serial_share
+from .share import Comm, Share, serial_share
 from .specs import REQUIRED, CaseError, Number
 from .state import State, initial_state
 
@@ -206,11 +212,27 @@ class DynamicStepRecord(StepRecord):
 
 
 class ExplicitSolver:
-    """What the session asks of an equilibrium solver, for a run that solves none."""
+    """What the session asks of an equilibrium solver, for a run that solves none.
 
-    def __init__(self, model: Model) -> None:
+    Parameters
+    ----------
+    model : Model
+        The whole model.
+    share : Share, optional
+        This process's share (default the whole model, :func:`~pldem.share.serial_share`).
+    exchange : callable, optional
+        The ghost exchange of a distributed share (:func:`pldem.dynamics.integrate`).
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        share: Share | None = None,
+        exchange: Callable[[Array], None] | None = None,
+    ) -> None:
         self.model = model
-        self.share = serial_share(model)
+        self.share = serial_share(model) if share is None else share
+        self.exchange = exchange
         self.total_iterations = 0
 
     def describe(self) -> str:
@@ -223,6 +245,20 @@ class ExplicitSolver:
 
     def restore(self, snapshot: dict) -> None:
         """Nothing to rebuild."""
+
+
+def make_explicit(model: Model, comm: Comm | None = None, partition: str = "auto") -> ExplicitSolver:
+    """The :class:`ExplicitSolver` of ``model`` on the processes of ``comm``.
+
+    One process: the whole model.  More: this rank's share of the partition
+    (:func:`pldem.parallel.distribute_explicit`) and its ghost exchange.
+    """
+    if comm is None or comm.size == 1:
+        return ExplicitSolver(model)
+    from .parallel import distribute_explicit  # PETSc and MPI only when a run is distributed
+
+    share, exchange = distribute_explicit(model, comm, partition)
+    return ExplicitSolver(model, share, exchange)
 
 
 def _shifted(path: Callable[[float], float], t0: float) -> Callable[[float], float]:
@@ -243,9 +279,11 @@ class DynamicRunner(LoadHistoryRunner):
         ``enabled`` decides whether bonds break (the strategy is moot: in time, each
         bond breaks in the step it passes ``s_break``).
     state, removals : optional
-        Start state and removals before it (a checkpoint's).
+        Start state and removals before it (a checkpoint's, global numbering).
     loaded : str, optional
         The loaded constraint set.
+    equilibrium : ExplicitSolver, optional
+        Where the run is (:func:`make_explicit`); default the whole model on one process.
     """
 
     def __init__(
@@ -257,6 +295,7 @@ class DynamicRunner(LoadHistoryRunner):
         state: State | None = None,
         removals: list[Removal] | None = None,
         loaded: str | None = None,
+        equilibrium: ExplicitSolver | None = None,
     ) -> None:
         steps = run.record_steps if record_steps is None else record_steps
         super().__init__(
@@ -265,12 +304,14 @@ class DynamicRunner(LoadHistoryRunner):
             fracture=fracture,
             state=state,
             removals=removals,
-            equilibrium=ExplicitSolver(model),  # type: ignore[arg-type]
+            equilibrium=equilibrium or ExplicitSolver(model),  # type: ignore[arg-type]
             loaded=loaded,
         )
+        self.exchange = self.equilibrium.exchange  # type: ignore[attr-defined]
+        local = self.model  # this process's particles (the whole model serially)
+        self.masses = dof_masses(local, run.options.density)
+        self.velocity = np.zeros((local.particles.count, local.dim))
         self.plan = run
-        self.masses = dof_masses(model, run.options.density)
-        self.velocity = np.zeros((model.particles.count, model.dim))
         self.damped = 0.0
 
     # -- what the session asks ---------------------------------------------------
@@ -283,9 +324,12 @@ class DynamicRunner(LoadHistoryRunner):
         return state.step * self.plan.dt
 
     def snapshot(self) -> dict[str, Array]:
-        """Velocity and damped energy of the current state (the checkpoint's solver arrays)."""
+        """Velocity [n, dim] (global) and damped energy of the current state (collective).
+
+        The checkpoint's solver arrays.
+        """
         return {
-            "dynamics_velocity": self.velocity.copy(),
+            "dynamics_velocity": self.share.global_u(self.velocity).copy(),
             "dynamics_damped": np.array(self.damped),
         }
 
@@ -293,16 +337,18 @@ class DynamicRunner(LoadHistoryRunner):
         """Continue from :meth:`snapshot`."""
         if "dynamics_velocity" in snapshot:
             v = np.asarray(snapshot["dynamics_velocity"], dtype=float)
-            if v.shape != self.velocity.shape:
+            whole = (self.reference.particles.count, self.reference.dim)
+            if v.shape != whole:
                 raise ValueError(f"checkpoint velocity of shape {v.shape}")
-            self.velocity = v.copy()
+            self.velocity = np.array(self.share.local_particles(v), dtype=float)
             self.damped = float(snapshot["dynamics_damped"])
 
     def kinetic_energy(self) -> float:
-        """Kinetic energy (N mm) of the free DOFs at the current velocity."""
+        """Kinetic energy (N mm) of the free DOFs at the current velocity (collective)."""
+        share = self.share
         free = self.model.layout.free
         v = self.velocity.reshape(-1)[free]
-        return 0.5 * float(np.dot(self.masses[free] * v, v))
+        return 0.5 * share.dot(self.masses[free] * v, v, share.free_owned)
 
     def record(
         self,
@@ -339,9 +385,10 @@ class DynamicRunner(LoadHistoryRunner):
             viscous_damping=o.viscous_damping,
             local_damping=o.local_damping,
             break_bonds=self.fracture.enabled,
+            record_every=MAX_STEPS,  # the chunk's last step only: the records are the runner's
         )
         self._forces(self.state)
-        pairs = self.model.pairs
+        pairs = self.reference.pairs
         log.info(
             "explicit dynamics: time step %.6g s, %d steps to %.6g s, a record every %d steps; "
             "density %.6g t/mm^3, viscous damping %.6g 1/s, local damping %.6g; "
@@ -372,9 +419,12 @@ class DynamicRunner(LoadHistoryRunner):
                 velocity=self.velocity,
                 damped=self.damped,
                 removed=removed,
+                share=self.share,
+                exchange=self.exchange,
             )
             new = res.state
-            if not (np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity))):
+            finite = bool(np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity)))
+            if not self.share.comm.all(finite):
                 self.stopped_reason = (
                     f"non-finite displacement between steps {self.state.step} and {end} "
                     f"(time step {run.dt:.3g} s): reduce dynamics.time_step or dynamics.safety"

@@ -66,6 +66,7 @@ from .fracture import bonds_to_break, find_fragments
 from .loading import loaded_set
 from .model import Model
 from .particles import Particles
+from .share import Share, serial_share
 from .state import State
 
 Array = NDArray[np.float64]
@@ -249,6 +250,8 @@ def integrate(
     callback: Callable[[DynamicRecord], None] | None = None,
     damped: float = 0.0,
     removed: list[tuple[int, int, float, float]] | None = None,
+    share: Share | None = None,
+    exchange: Callable[[Array], None] | None = None,
 ) -> DynamicsResult:
     """Integrate the equations of motion with velocity Verlet.
 
@@ -274,7 +277,26 @@ def integrate(
     damped : float
         Energy taken by damping before ``state`` (N mm), when continuing a run.
     removed : list, optional
-        Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed.
+        Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed
+        (global bond ids, ascending within a step).
+    share : Share, optional
+        This process's share of the model (:mod:`pldem.share`); ``model`` is then
+        ``share.model``, the local one, ``state.u`` and ``velocity`` are local
+        ``[n_local, dim]`` and the bond states of ``state`` global.  Default: the
+        whole model (:func:`pldem.share.serial_share`).
+    exchange : callable, optional
+        ``exchange(u)`` writes the owners' values into the ghost free DOFs of the
+        flat local displacement ``u`` [n_local * dim], in place
+        (:class:`pldem.parallel.exchange.GhostExchange`); needed when ``share`` is
+        distributed.
+
+    Each process moves the free DOFs of the particles it owns, then takes its
+    ghosts' displacements from their owners; every global number (energies,
+    kinetic energy, reaction, work, which bonds break) is a reduction of the
+    share, so the serial run is the one-process case of the distributed one.
+    The owned forces are summed pair by pair in the same order as serially, so
+    the trajectory and the removals do not depend on the number of processes;
+    the reduced numbers differ by the order of their sums only.
 
     The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
     the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
@@ -286,32 +308,50 @@ def integrate(
     DynamicsResult
     """
     opts = options or DynamicsOptions()
+    share = serial_share(model) if share is None else share
+    if share.model is not model:
+        raise ValueError("integrate: model must be share.model (the local model)")
+    if share.distributed and exchange is None:
+        raise ValueError("integrate: a distributed share needs a ghost exchange")
+    comm, ref = share.comm, share.reference
     lay = model.layout
     new = state.copy()
     u = new.u.reshape(-1)  # view
     m = dof_masses(model, opts.density)
-    free = lay.free
+    free, pres = lay.free, lay.prescribed
+    # the DOFs this process moves and counts: its own particles' (the ghosts' come from
+    # their owners through `exchange`)
+    mov = free if share.free_owned is None else free[share.free_owned]
+    pres_own = pres if share.prescribed_owned is None else pres[share.prescribed_owned]
     auto_dt = dt is None
+
+    def stable() -> float:
+        own = stable_time_step(model, new.u, share.local_pairs(new.intact), m, safety, mov)
+        return -comm.max(-own)  # the smallest over the processes
+
     if dt is None:
-        dt = stable_time_step(model, new.u, new.intact, m, safety)
+        dt = stable()
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"time step must be a positive number, got {dt!r}")
     path = _load_path(load, new.load_factor)
     v = np.zeros(model.n_dofs) if velocity is None else np.asarray(velocity, float).ravel().copy()
     values = lay.prescribed_values
     # the prescribed DOFs follow the path from its value at t = 0
-    u[lay.prescribed] = path(0.0) * values
+    u[pres] = path(0.0) * values
     new.load_factor = float(path(0.0))
-    set_name, comp, comp_value = loaded_set(model)
-    loaded = next((s for s in model.constraints if s.name == set_name), None)
-    loaded_dofs = loaded.indices * model.dim + comp if loaded is not None else None
+    set_name, comp, comp_value = loaded_set(ref)
+    loaded = next((s for s in ref.constraints if s.name == set_name), None)
+    loaded_dofs = None
+    if loaded is not None:
+        loaded_dofs = share.owned_particles(loaded.indices) * model.dim + comp
 
     def external(lam: float) -> Array:
         f_ext = model.external_force(lam)
         return np.zeros(model.n_dofs) if f_ext is None else f_ext
 
     p_ext = external(new.load_factor)
-    resp = pair_response(model, new.u, new.intact)
+    intact = share.local_pairs(new.intact)
+    resp = pair_response(model, new.u, intact)
     f = internal_force(model, resp)
     c = opts.viscous_damping
     alpha = opts.local_damping
@@ -322,16 +362,19 @@ def integrate(
     t = 0.0
 
     def record(step: int) -> None:
-        kinetic = 0.5 * float(np.dot(m[free] * v[free], v[free]))
+        kinetic = 0.5 * comm.sum(float(np.dot(m[mov] * v[mov], v[mov])))
+        reaction = 0.0
+        if loaded_dofs is not None:
+            reaction = comm.sum(float((f - p_ext)[loaded_dofs].sum()))
         rec = DynamicRecord(
             step=new.step,
             time=float(t),
             load_factor=new.load_factor,
             displacement=new.load_factor * comp_value,
-            reaction=float((f - p_ext)[loaded_dofs].sum()) if loaded_dofs is not None else 0.0,
+            reaction=reaction,
             broken_now=broken_since,
-            broken_bonds=int(np.count_nonzero(model.pairs.bonded & ~new.intact)),
-            energy=float(resp.energy.sum()),
+            broken_bonds=int(np.count_nonzero(ref.pairs.bonded & ~new.intact)),
+            energy=share.pair_total(resp.energy),
             kinetic=kinetic,
             external_work=new.external_work,
             dissipated=new.dissipated,
@@ -344,54 +387,69 @@ def integrate(
 
     for k in range(1, n_steps + 1):
         if auto_dt and opts.dt_update_every and k % opts.dt_update_every == 0:
-            dt = stable_time_step(model, new.u, new.intact, m, safety)
+            dt = stable()
         # first half kick with the damping force d1 of v_n, then drift
-        v_n = v[free].copy()
-        g = p_ext[free] - f[free]  # unbalanced force
-        d1 = c * m[free] * v_n
+        v_n = v[mov].copy()
+        g = p_ext[mov] - f[mov]  # unbalanced force
+        d1 = c * m[mov] * v_n
         if alpha:
             d1 += alpha * np.abs(g) * np.sign(v_n)
-        v_half = v_n + 0.5 * dt * (g - d1) / m[free]
-        f_c_old = f[lay.prescribed].copy()
-        u_c_old = u[lay.prescribed].copy()
-        p_old = p_ext[free]
+        v_half = v_n + 0.5 * dt * (g - d1) / m[mov]
+        f_c_old = f[pres_own].copy()
+        u_c_old = u[pres].copy()
+        u_c_own_old = u[pres_own].copy()
+        p_old = p_ext[mov]
         du_free = dt * v_half
-        u[free] += du_free
+        u[mov] += du_free
+        if exchange is not None:
+            exchange(u)
         t += dt
         lam = float(path(t))
-        u[lay.prescribed] = lam * values
-        v[lay.prescribed] = (u[lay.prescribed] - u_c_old) / dt
+        u[pres] = lam * values
+        v[pres] = (u[pres] - u_c_old) / dt
         new.load_factor = lam
         p_ext = external(lam)
-        resp = pair_response(model, new.u, new.intact)
+        resp = pair_response(model, new.u, intact)
         if opts.break_bonds:
-            idx = bonds_to_break(resp.s, model.constants.s_break, new.intact, "all")
+            s_break = model.constants.s_break
+            over = bonds_to_break(resp.s, s_break, intact, "all", owned=share.pair_owned)
+            # every process gets every process's bonds, in ascending global ids
+            idx, ratio = share.gather_pairs(over, resp.s[over] / s_break[over])
             if idx.size:
                 if removed is not None:
-                    ratio = resp.s[idx] / model.constants.s_break[idx]
                     removed.extend(
                         (new.step + 1, int(b), lam, float(q)) for b, q in zip(idx, ratio)
                     )
-                new.dissipated += float(resp.bond_energy[idx].sum())
+                new.dissipated += share.pair_total(resp.bond_energy, over)
                 new.intact[idx] = False
+                intact = share.local_pairs(new.intact)
                 broken_since += idx.size
-                new.fragment, new.active = find_fragments(model, new.intact)
+                new.fragment, new.active = find_fragments(ref, new.intact)
                 n_free_frag = int(np.unique(new.fragment[~new.active]).size)
-                resp = pair_response(model, new.u, new.intact)
+                resp = pair_response(model, new.u, intact)
         f = internal_force(model, resp)
-        new.external_work += 0.5 * float(
-            np.dot(f_c_old + f[lay.prescribed], u[lay.prescribed] - u_c_old)
-        ) + 0.5 * float(np.dot(p_old + p_ext[free], du_free))
         # second half kick; the viscous part of d2 is implicit in v_{n+1} (so it never
         # limits dt), the local part uses the sign of v_{n+1/2}
-        g = p_ext[free] - f[free]
+        g = p_ext[mov] - f[mov]
         local = alpha * np.abs(g) * np.sign(v_half) if alpha else 0.0
-        v_new = (v_half + 0.5 * dt * (g - local) / m[free]) / (1.0 + 0.5 * c * dt)
-        d2 = c * m[free] * v_new + local
-        # damping work: each half-kick impulse times the mean velocity across it
+        v_new = (v_half + 0.5 * dt * (g - local) / m[mov]) / (1.0 + 0.5 * c * dt)
+        d2 = c * m[mov] * v_new + local
+        # the step's work of the supports and of the prescribed forces (trapezoidal), and of
+        # damping (each half-kick impulse times the mean velocity across it): one reduction
+        damping = np.dot(d1, v_n + v_half) + np.dot(d2, v_half + v_new) if c or alpha else 0.0
+        work = comm.sums(
+            np.array(
+                [
+                    np.dot(f_c_old + f[pres_own], u[pres_own] - u_c_own_old),
+                    np.dot(p_old + p_ext[mov], du_free),
+                    damping,
+                ]
+            )
+        )
+        new.external_work += 0.5 * float(work[0]) + 0.5 * float(work[1])
         if c or alpha:
-            damped += 0.25 * dt * float(np.dot(d1, v_n + v_half) + np.dot(d2, v_half + v_new))
-        v[free] = v_new
+            damped += 0.25 * dt * float(work[2])
+        v[mov] = v_new
         new.step += 1
         if k % opts.record_every == 0 or k == n_steps:
             record(k)

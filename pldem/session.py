@@ -49,6 +49,7 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .crack import crack_columns
+from .dynamic_run import make_explicit
 from .equilibrium import NewtonReport, make_equilibrium
 from .files import UnusableFileError, read_text
 from .loading import LoadHistoryRunner, StepRecord
@@ -314,11 +315,6 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
     return setup, case, ck, notes
 
 
-def _serial_only(setup: Setup, distributed: bool) -> None:
-    if distributed and setup.dynamics is not None:
-        raise RunError("a [dynamics] run is serial only for now; run it without mpirun")
-
-
 def _key_list(keys: Sequence[str] | None) -> str:
     return ", ".join(keys or ()) or "the load history"
 
@@ -337,7 +333,7 @@ def _extension_keys(text: str, new_case, saved: Path) -> list[str]:
     return keys
 
 
-def _prepare(args: argparse.Namespace, writes: bool, distributed: bool = False) -> Job:
+def _prepare(args: argparse.Namespace, writes: bool) -> Job:
     """Build the job; only with ``writes`` is the output directory locked and prepared.
 
     The directory is locked (:func:`pldem.outdir.lock_directory`) before it is
@@ -361,7 +357,6 @@ def _prepare(args: argparse.Namespace, writes: bool, distributed: bool = False) 
         lock = _lock(outdir) if writes else None
         try:
             setup, case, ck, notes = _prepare_resume(args, case, outdir, writes)
-            _serial_only(setup, distributed)
         except BaseException:
             if lock is not None:
                 lock.release()
@@ -369,7 +364,6 @@ def _prepare(args: argparse.Namespace, writes: bool, distributed: bool = False) 
         held = _lock_notes(lock) if lock is not None else ()
         return Job(setup, case, outdir, ck, lock, held + notes)
     setup = build_setup(case)
-    _serial_only(setup, distributed)
     if not writes:
         return Job(setup, case, outdir, None)
     created = _make_directory(outdir)
@@ -397,7 +391,7 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
 
     job, error = None, ""
     try:
-        job = _prepare(args, writes=comm.rank == 0, distributed=True)
+        job = _prepare(args, writes=comm.rank == 0)
     except (CaseError, RunError) as exc:
         error = str(exc)
     errors = comm.gather(error)
@@ -759,9 +753,12 @@ class RunSession:
         def on_solve(rep: NewtonReport) -> None:
             progress.solve(rep.iterations, rep.residuals[-1] if rep.residuals else None)
 
-        eq = make_equilibrium(
-            self.model, s.linear_solver, s.newton, self.comm, self.partition, on_solve
-        )
+        if s.dynamics is not None:  # an explicit run: the share and ghost exchange, no solver
+            eq: Any = make_explicit(self.model, self.comm, self.partition)
+        else:
+            eq = make_equilibrium(
+                self.model, s.linear_solver, s.newton, self.comm, self.partition, on_solve
+            )
         runner = s.make_runner(
             self.targets,
             equilibrium=eq,

@@ -9,7 +9,8 @@ against the :class:`pldem.share.Share` seam:
 * :mod:`~pldem.parallel.decomposition` -- owned and ghost particles, local pairs, the
   rank's :class:`~pldem.share.Share` and the PETSc numbering;
 * :mod:`~pldem.parallel.system` -- the MPIAIJ tangent, ghost exchange and PETSc solver
-  (a :class:`pldem.linear_system.TangentSystem`).
+  (a :class:`pldem.linear_system.TangentSystem`);
+* :mod:`~pldem.parallel.exchange` -- the ghost exchange of an explicit run (no matrix).
 
 The reference model is built on every rank from the case (deterministically);
 pair evaluation, assembly and the linear solve are distributed.  Importing this
@@ -25,6 +26,7 @@ if TYPE_CHECKING:
     from ..model import Model
     from ..share import Comm, Share
     from .comm import MPIComm
+    from .exchange import GhostExchange
     from .system import DistributedSystem
 
 _SIZE_VARIABLES = ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS")
@@ -68,3 +70,22 @@ def distribute(
     owner = partition_particles(model, comm.petsc, partition)
     dec = decompose(model, owner, comm.rank, comm.size, comm)
     return dec.share, DistributedSystem(dec, comm, linear_solver)
+
+
+def distribute_explicit(
+    model: Model, comm: Comm, partition: str = "auto"
+) -> tuple[Share, GhostExchange]:
+    """Partition ``model`` over ``comm`` for an explicit run: this rank's share and exchange.
+
+    The same partition and decomposition as :func:`distribute`, without the tangent.
+    """
+    from .comm import MPIComm
+    from .decomposition import decompose
+    from .exchange import GhostExchange
+    from .partition import partition_particles
+
+    if not isinstance(comm, MPIComm):
+        raise TypeError(f"a distributed run needs an MPIComm, got {type(comm).__name__}")
+    owner = partition_particles(model, comm.petsc, partition)
+    dec = decompose(model, owner, comm.rank, comm.size, comm)
+    return dec.share, GhostExchange(dec, comm)
