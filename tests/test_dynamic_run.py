@@ -310,41 +310,6 @@ def test_pldem_info_shows_the_explicit_run(capsys):
     assert "VTU every 5 row(s)" in text
 
 
-def test_mpirun_refuses_a_dynamic_run_before_writing(tmp_path):
-    """Under ``mpirun -n 2`` a [dynamics] case is refused in one line, exit 2, nothing written."""
-    import os
-    import subprocess
-    import sys
-
-    from _petsc import require_petsc
-
-    require_petsc(mpi=True)
-    case = write_strip(tmp_path, **FAST)
-    out = tmp_path / "out"
-    env = {
-        **os.environ,
-        "OMPI_ALLOW_RUN_AS_ROOT": "1",
-        "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
-        "OMPI_MCA_btl_vader_single_copy_mechanism": "none",
-        "OMP_NUM_THREADS": "1",
-        "PYTHONPATH": str(ROOT),
-    }
-    command = ["mpirun", "--oversubscribe", "-n", "2", sys.executable, "-m", "pldem", "run"]
-    proc = subprocess.run(
-        [*command, str(case), "-o", str(out), "-q"],
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert proc.returncode != 0
-    errors = [line for line in proc.stderr.splitlines() if line.startswith("pldem:")]
-    assert errors == [
-        "pldem: error: a [dynamics] run is serial only for now; run it without mpirun"
-    ]
-    assert not out.exists()
-
-
 # -- inertia ---------------------------------------------------------------------------
 def test_a_suddenly_moved_edge_sends_the_1d_wave_of_the_strip():
     """A 10 x 60 mm strip (671 particles, no notch, no damping) whose top starts at

@@ -1,0 +1,154 @@
+"""The explicit run (`[dynamics]`) under `mpirun -n 2` against the serial run of the same case.
+
+A distributed explicit run is the serial integrator on every rank over the rank's
+:class:`pldem.share.Share`: each rank moves the particles it owns and takes its
+ghosts' displacements from their owners every step.  The owned forces are summed
+pair by pair in the serial order, so the trajectory must be the serial one bit for
+bit (the checkpoint's displacements and velocities, and the removal sequence), and
+the reduced columns of history.csv (energies, kinetic energy, reactions, work)
+may differ only by the order of their sums.
+
+The case is the shipped dynamic notched plate made small: 15 x 7.5 mm (31 x 16 =
+496 particles), a 4 mm notch, pulled at 1 m/s for 6 microseconds: 164 steps in
+which 308 bonds break and the plate is cut through.
+"""
+
+from __future__ import annotations
+
+import shutil
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+from _petsc import require_petsc
+
+require_petsc(mpi=True)
+
+from test_mpi import _rows, _stop_after, pldem_run  # noqa: E402
+
+from pldem.output import read_csv_columns  # noqa: E402
+
+CASES = Path(__file__).resolve().parent.parent / "cases"
+
+SMALL = {  # the shipped case's lines -> the small variant's
+    "width = 40.0 ": "width = 15.0 ",
+    "height = 20.0 ": "height = 7.5 ",
+    "start = [-1.0, 10.25]": "start = [-1.0, 3.75]",
+    "end = [10.0, 10.25]": "end = [4.0, 3.75]",
+    "duration = 2.0e-5": "duration = 6.0e-6",
+    "velocity = 300.0": "velocity = 1000.0",
+    "output_interval = 5.0e-7": "output_interval = 2.0e-7",
+}
+
+REDUCED = (  # columns that are sums over the ranks
+    "reaction",
+    "reaction_top_y",
+    "reaction_bottom_y",
+    "energy",
+    "kinetic_energy",
+    "external_work",
+    "dissipated",
+    "damped",
+)
+EXACT = ("step", "time", "load_factor", "displacement", "broken_bonds", "broken_now")
+
+
+def small_case(directory: Path, **replace: str) -> Path:
+    """The small variant of cases/dynamic_notched_plate.toml, written to ``directory``."""
+    text = (CASES / "dynamic_notched_plate.toml").read_text()
+    for old, new in {**SMALL, **replace}.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = directory / "small_dynamic.toml"
+    path.write_text(text)
+    return path
+
+
+def assert_serial_history(serial: Path, distributed: Path, rtol: float = 1e-13) -> None:
+    """The same steps and removals; the reduced columns to ``rtol`` of their largest value."""
+    a = read_csv_columns(serial / "history.csv")
+    b = read_csv_columns(distributed / "history.csv")
+    for col in EXACT:
+        assert np.array_equal(a[col], b[col]), col
+    for col in REDUCED:
+        scale = np.abs(a[col]).max()
+        np.testing.assert_allclose(b[col], a[col], rtol=0, atol=rtol * scale, err_msg=col)
+    ra = read_csv_columns(serial / "removals.csv")
+    rb = read_csv_columns(distributed / "removals.csv")
+    assert ra["bond"].size > 0
+    for col in ra:
+        assert np.array_equal(ra[col], rb[col]), col
+
+
+def assert_same_trajectory(serial: Path, distributed: Path) -> None:
+    """The final checkpoints' displacements, velocities and bond states, bit for bit."""
+    with np.load(serial / "checkpoint.npz") as a, np.load(distributed / "checkpoint.npz") as b:
+        for key in ("u", "solver_dynamics_velocity", "intact", "removal_bond"):
+            assert np.array_equal(a[key], b[key]), key
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    """The small plate serially and on 2 ranks (graph partition and RCB)."""
+    base = tmp_path_factory.mktemp("dynamic_mpi")
+    case = small_case(base)
+    out = {}
+    for name, n, extra in (("serial", 1, ()), ("auto", 2, ()), ("rcb", 2, ("--partition", "rcb"))):
+        p = pldem_run(n, str(case), "-o", str(base / name), *extra)
+        assert p.returncode == 0, p.stdout + p.stderr
+        assert p.stdout == "", p.stdout
+        out[name] = base / name
+    return out
+
+
+@pytest.mark.parametrize("method", ["auto", "rcb"])
+def test_two_ranks_give_the_serial_history_and_removals(runs, method):
+    assert_serial_history(runs["serial"], runs[method])
+    rows = read_csv_columns(runs["serial"] / "history.csv")
+    assert rows["broken_bonds"][-1] == 308  # the plate is cut through
+    assert rows["kinetic_energy"].max() > 0
+
+
+@pytest.mark.parametrize("method", ["auto", "rcb"])
+def test_two_ranks_take_the_serial_trajectory_bit_for_bit(runs, method):
+    assert_same_trajectory(runs["serial"], runs[method])
+
+
+def test_the_partition_splits_the_plate_and_the_crack(runs):
+    """Both ranks own particles, and the removals include bonds between the ranks."""
+    log = (runs["auto"] / "run.log").read_text()
+    assert "distributed over 2 ranks (auto partition): owned particles [248, 248]" in log
+    import meshio
+
+    vtus = sorted((runs["rcb"] / "vtu").glob("step_*.vtu"))
+    rank = meshio.read(vtus[-1]).point_data["rank"].astype(int)
+    assert set(rank.tolist()) == {0, 1}
+    removals = read_csv_columns(runs["rcb"] / "removals.csv")
+    i, j = removals["i"].astype(int), removals["j"].astype(int)
+    assert np.any(rank[i] != rank[j])  # bonds across the partition break too
+
+
+def test_interrupted_and_killed_runs_resume_to_the_serial_run(tmp_path):
+    """SIGTERM to the ranks, then SIGKILL to mpirun and the ranks, each followed by
+    ``--resume`` on 2 ranks (and once serially from the same checkpoint): the serial
+    history, removals and final state of the uninterrupted run."""
+    case = small_case(tmp_path, **{"output_interval = 2.0e-7": "output_interval = 5.0e-8"})
+    serial = tmp_path / "serial"
+    p = pldem_run(1, str(case), "-o", str(serial))
+    assert p.returncode == 0, p.stderr
+    total = _rows(serial / "history.csv")
+    assert total == 165  # a row every step (and the start)
+    out = tmp_path / "mpi"
+    _stop_after(case, out, 30, signal.SIGTERM, resume=False)
+    assert "interrupted by SIGTERM" in (out / "run.log").read_text()
+    assert 30 <= _rows(out / "history.csv") < total
+    _stop_after(case, out, 80, signal.SIGKILL, resume=True)
+    assert 80 <= _rows(out / "history.csv") < total, "the kill should land mid-run"
+    serially = tmp_path / "resumed_serially"
+    shutil.copytree(out, serially, ignore=shutil.ignore_patterns(".*.tmp"))
+    for directory, n in ((out, 2), (serially, 1)):
+        p = pldem_run(n, "--resume", "-o", str(directory))
+        assert p.returncode == 0, p.stdout + p.stderr
+        assert_serial_history(serial, directory)
+        assert_same_trajectory(serial, directory)
