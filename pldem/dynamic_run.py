@@ -247,7 +247,9 @@ class ExplicitSolver:
         """Nothing to rebuild."""
 
 
-def make_explicit(model: Model, comm: Comm | None = None, partition: str = "auto") -> ExplicitSolver:
+def make_explicit(
+    model: Model, comm: Comm | None = None, partition: str = "auto"
+) -> ExplicitSolver:
     """The :class:`ExplicitSolver` of ``model`` on the processes of ``comm``.
 
     One process: the whole model.  More: this rank's share of the partition
@@ -298,16 +300,17 @@ class DynamicRunner(LoadHistoryRunner):
         equilibrium: ExplicitSolver | None = None,
     ) -> None:
         steps = run.record_steps if record_steps is None else record_steps
+        explicit = equilibrium or ExplicitSolver(model)
         super().__init__(
             model,
             steps,
             fracture=fracture,
             state=state,
             removals=removals,
-            equilibrium=equilibrium or ExplicitSolver(model),  # type: ignore[arg-type]
+            equilibrium=explicit,  # type: ignore[arg-type]
             loaded=loaded,
         )
-        self.exchange = self.equilibrium.exchange  # type: ignore[attr-defined]
+        self.exchange = explicit.exchange
         local = self.model  # this process's particles (the whole model serially)
         self.masses = dof_masses(local, run.options.density)
         self.velocity = np.zeros((local.particles.count, local.dim))
