@@ -4,8 +4,8 @@ A distributed explicit run is the serial integrator on every rank over the rank'
 :class:`pldem.share.Share`: each rank moves the particles it owns and takes its
 ghosts' displacements from their owners every step.  The owned forces are summed
 pair by pair in the serial order, so the trajectory must be the serial one bit for
-bit (the checkpoint's displacements and velocities, and the removal sequence), and
-the reduced columns of history.csv (energies, kinetic energy, reactions, work)
+bit (the checkpoint's displacements and velocities, and the removal sequence), also
+with the many-body term, and the reduced columns of history.csv (energies, kinetic energy, reactions, work)
 may differ only by the order of their sums.
 
 The case is the shipped dynamic notched plate made small: 15 x 7.5 mm (31 x 16 =
@@ -127,6 +127,25 @@ def test_the_partition_splits_the_plate_and_the_crack(runs):
     removals = read_csv_columns(runs["rcb"] / "removals.csv")
     i, j = removals["i"].astype(int), removals["j"].astype(int)
     assert np.any(rank[i] != rank[j])  # bonds across the partition break too
+
+
+def test_the_many_body_term_gives_the_serial_run(tmp_path):
+    """With the many-body term of Eq. 8 (a second ghost ring, whose displacements the
+    exchange carries too): the serial trajectory, removals and history on 2 ranks."""
+    case = small_case(
+        tmp_path,
+        **{
+            "tensile_strength = 5.0 ": "poisson = 0.18\ntensile_strength = 5.0 ",
+            "horizon = 3.0 ": "many_body = true\nhorizon = 3.0 ",
+        },
+    )
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+    assert "many_body = true" in (tmp_path / "mpi" / "case.toml").read_text()
+    assert_serial_history(tmp_path / "serial", tmp_path / "mpi")
+    assert_same_trajectory(tmp_path / "serial", tmp_path / "mpi")
+    assert read_csv_columns(tmp_path / "mpi" / "history.csv")["broken_bonds"][-1] == 297
 
 
 def test_interrupted_and_killed_runs_resume_to_the_serial_run(tmp_path):
