@@ -73,8 +73,13 @@ def _top_speed_factor(model, dt: float, steps: int) -> float:
 def worker(size: float, steps: int, longest: int) -> None:
     """Time ``steps`` explicit steps on this process (and its mpirun ranks); rank 0 prints JSON."""
     from pldem.dynamic_run import make_explicit
-    from pldem.dynamics import CONCRETE_DENSITY, DynamicsOptions, dof_masses, integrate
-    from pldem.dynamics import stable_time_step
+    from pldem.dynamics import (
+        CONCRETE_DENSITY,
+        DynamicsOptions,
+        dof_masses,
+        integrate,
+        stable_time_step,
+    )
     from pldem.parallel import launched_ranks, world
     from pldem.state import initial_state
 

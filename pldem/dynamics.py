@@ -413,9 +413,10 @@ def integrate(
         if opts.break_bonds:
             s_break = model.constants.s_break
             over = bonds_to_break(resp.s, s_break, intact, "all", owned=share.pair_owned)
-            # every process gets every process's bonds, in ascending global ids
-            idx, ratio = share.gather_pairs(over, resp.s[over] / s_break[over])
-            if idx.size:
+            # whether any process breaks a bond: one reduction a step, the bonds themselves
+            # (every process's, in ascending global ids) only when some break
+            if share.any(over.size > 0):
+                idx, ratio = share.gather_pairs(over, resp.s[over] / s_break[over])
                 if removed is not None:
                     removed.extend(
                         (new.step + 1, int(b), lam, float(q)) for b, q in zip(idx, ratio)

@@ -5,8 +5,8 @@ A distributed explicit run is the serial integrator on every rank over the rank'
 ghosts' displacements from their owners every step.  The owned forces are summed
 pair by pair in the serial order, so the trajectory must be the serial one bit for
 bit (the checkpoint's displacements and velocities, and the removal sequence), also
-with the many-body term, and the reduced columns of history.csv (energies, kinetic energy, reactions, work)
-may differ only by the order of their sums.
+with the many-body term, and the reduced columns of history.csv (energies, kinetic
+energy, reactions, work) may differ only by the order of their sums.
 
 The case is the shipped dynamic notched plate made small: 15 x 7.5 mm (31 x 16 =
 496 particles), a 4 mm notch, pulled at 1 m/s for 6 microseconds: 164 steps in
