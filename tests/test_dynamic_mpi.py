@@ -148,6 +148,26 @@ def test_the_many_body_term_gives_the_serial_run(tmp_path):
     assert read_csv_columns(tmp_path / "mpi" / "history.csv")["broken_bonds"][-1] == 297
 
 
+def test_prescribed_forces_and_local_damping_give_the_serial_run(tmp_path):
+    """A traction on the right edge (the forces' rows are local, their work reduced) and
+    Cundall's local damping next to the viscous one: the serial run on 2 ranks."""
+    case = small_case(
+        tmp_path,
+        **{
+            '[loading]\nloaded_set = "top"': '[[forces]]\nname = "pull"\nregion = "right"\n'
+            'traction = { x = 2.0 }\n\n[loading]\nloaded_set = "top"',
+            "viscous_damping = 1.0e4 ": "local_damping = 0.2\nviscous_damping = 1.0e4 ",
+        },
+    )
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+    assert_serial_history(tmp_path / "serial", tmp_path / "mpi")
+    assert_same_trajectory(tmp_path / "serial", tmp_path / "mpi")
+    rows = read_csv_columns(tmp_path / "mpi" / "history.csv")
+    assert rows["broken_bonds"][-1] == 196 and rows["damped"][-1] > 0
+
+
 def test_interrupted_and_killed_runs_resume_to_the_serial_run(tmp_path):
     """SIGTERM to the ranks, then SIGKILL to mpirun and the ranks, each followed by
     ``--resume`` on 2 ranks (and once serially from the same checkpoint): the serial
