@@ -102,6 +102,7 @@ from .mesh_particles import (
     mesh_region,
     read_mesh,
 )
+from .friction import rigid_friction
 from .model import Model, build_model
 from .overrides import (
     Override,
@@ -120,7 +121,7 @@ from .particles import (
     lattice_offsets,
     refit_radii,
 )
-from .rigid import RigidPlane, attach_planes
+from .rigid import RigidBody, RigidCylinder, RigidPlane, attach_rigid_bodies
 from .shapes import (
     CURVED,
     Primitive,
@@ -289,8 +290,8 @@ class Support:
     region: str | tuple[float, ...]
     components: tuple[int, ...]
     values: tuple[float, ...]
-    rigid: RigidPlane | None = None
-    """A ``[[rigid_bodies]]`` platen: its wall particles, not ``region``, are the set."""
+    rigid: RigidBody | None = None
+    """A ``[[rigid_bodies]]`` platen or cylinder: its wall particles, not ``region``, are the set."""
 
     @property
     def max_value(self) -> float:
@@ -896,11 +897,24 @@ def _sections(data: dict, text: str, source: str) -> Case:
         )
     for b in data["rigid_bodies"]:
         moved = tuple(float(b["displacement"].get(c, 0.0)) for c in COMPONENTS[:dim])
-        norm = math.sqrt(sum(v * v for v in b["normal"]))
-        plane = RigidPlane(
-            b["name"], tuple(b["point"]), tuple(v / norm for v in b["normal"]), b["width"], moved
-        )
-        supports.append(Support(b["name"], "rigid plane", tuple(range(dim)), moved, plane))
+        body: RigidBody
+        if b["type"] == "cylinder":
+            axis = None
+            if "axis" in b:
+                norm = math.sqrt(sum(v * v for v in b["axis"]))
+                axis = tuple(v / norm for v in b["axis"])
+            arc = (b["arc"][0], b["arc"][1]) if "arc" in b else None
+            body = RigidCylinder(
+                b["name"], tuple(b["center"]), b["radius"], moved, axis, b.get("length", 0.0),
+                arc, b["friction"],
+            )  # fmt: skip
+        else:
+            norm = math.sqrt(sum(v * v for v in b["normal"]))
+            normal = tuple(v / norm for v in b["normal"])
+            body = RigidPlane(
+                b["name"], tuple(b["point"]), normal, b["width"], moved, b["friction"]
+            )
+        supports.append(Support(b["name"], f"rigid {b['type']}", tuple(range(dim)), moved, body))
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
     forces = _forces(data, dim)
@@ -1346,7 +1360,7 @@ def _constraints(case: Case, particles: Particles) -> tuple[DirichletSet, ...]:
     sets = []
     names = [f"{a}{e}" for a in COMPONENTS[: particles.dim] for e in ("min", "max")]
     for k, s in enumerate(case.supports):
-        if s.rigid is not None:  # its wall particles: pldem.rigid.attach_planes
+        if s.rigid is not None:  # its wall particles: pldem.rigid.attach_rigid_bodies
             continue
         idx = _region_indices(particles, s.region, particles.spacing)
         if idx.size == 0:
@@ -1496,9 +1510,16 @@ def _build_setup(case: Case) -> Setup:
     _, loaded_name, axis = _loaded(case)
     loads = _loads(case, particles)
     planes = tuple(s.rigid for s in case.supports if s.rigid is not None)
+    for k, body in enumerate(planes):
+        if isinstance(body, RigidCylinder) and not body.radius > 0.5 * spacing:
+            raise CaseError(
+                f"must exceed half the particle spacing {spacing:g} (the wall particles' radius)",
+                f"rigid_bodies[{k}].radius",
+                body.radius,
+            )
     if planes:  # the wall particles follow the body's, whose indices the sets above keep
         particles, pairs, walls = _core(
-            "rigid_bodies", attach_planes, particles, pairs, planes, case.potential.horizon
+            "rigid_bodies", attach_rigid_bodies, particles, pairs, planes, case.potential.horizon
         )
         constraints = constraints + walls
     if loads is not None and all(s.max_value == 0.0 for s in case.supports):
@@ -1560,6 +1581,19 @@ def _build_setup(case: Case) -> Setup:
         cal.reference_weight or None,
         loads,
     )
+    rigid = [s.rigid for s in case.supports if s.rigid is not None]
+    if any(b.friction > 0.0 for b in rigid):
+        k = next(k for k, b in enumerate(rigid) if b.friction > 0.0)
+        if case.dynamics is None:
+            raise CaseError(
+                "Coulomb friction needs an explicit [dynamics] run (its slip law has no "
+                "potential and no symmetric tangent: docs/model.md, section 14)",
+                f"rigid_bodies[{k}].friction",
+                rigid[k].friction,
+            )
+        walls = model.constraints[len(model.constraints) - len(rigid) :]
+        friction = rigid_friction(model.pairs, walls, [b.friction for b in rigid], law.K0)
+        model = replace(model, friction=friction)
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)
     lo = case.loading

@@ -720,6 +720,25 @@ def _dimension_rule(raw: dict, out: dict, key: str) -> None:
                 )
 
 
+def _check_cylinder_dim(body: dict, path: str, dim: int) -> None:
+    """A 3D cylinder has an axis and a length, a 2D one neither (but maybe an arc)."""
+    if dim == 3:
+        if "arc" in body:
+            raise CaseError("an arc needs geometry.dim = 2", join(path, "arc"), body["arc"])
+        for name in ("axis", "length"):
+            if name not in body:
+                raise CaseError(
+                    "required key is missing (a 3D cylinder needs axis and length)",
+                    join(path, name),
+                )
+        if len(body["axis"]) != 3:
+            raise CaseError("expected 3 coordinates", join(path, "axis"), body["axis"])
+    else:
+        for name in ("axis", "length"):
+            if name in body:
+                raise CaseError("needs geometry.dim = 3", join(path, name), body[name])
+
+
 def _loaded_set_rule(raw: dict, out: dict, key: str) -> None:
     names = [s["name"] for s in out["supports"]]
     for k, name in enumerate(names):
@@ -735,8 +754,8 @@ def _loaded_set_rule(raw: dict, out: dict, key: str) -> None:
                 body["name"],
             )
         names.append(body["name"])
-        for name in ("point", "normal"):
-            if len(body[name]) != dim:
+        for name in ("point", "normal", "center"):
+            if name in body and len(body[name]) != dim:
                 raise CaseError(
                     f"expected {dim} coordinates (geometry.dim = {dim})",
                     join(path, name),
@@ -747,6 +766,8 @@ def _loaded_set_rule(raw: dict, out: dict, key: str) -> None:
                 raise CaseError(
                     "the z component needs geometry.dim = 3", join(path, f"displacement.{c}"), v
                 )
+        if body["type"] == "cylinder":
+            _check_cylinder_dim(body, path, dim)
     chosen = out["loading"].get("loaded_set")
     if chosen is not None and chosen not in names:
         close = difflib.get_close_matches(chosen, names, n=1, cutoff=0.6)
@@ -1068,10 +1089,39 @@ _SUPPORT = Table(
 )
 
 
+RIGID_KEYS = {
+    "plane": ("point", "normal", "width"),
+    "cylinder": ("center", "radius", "axis", "length", "arc"),
+}
+"""The shape keys each ``[[rigid_bodies]]`` type takes (``axis`` and ``length``: 3D, ``arc``: 2D)."""
+_RIGID_COMMON = ("name", "type", "displacement", "friction")
+
+
 def _rigid_rule(raw: dict, out: dict, key: str) -> None:
     _check_set_name(out, key)
-    if not any(out["normal"]):
-        raise CaseError("must not be the zero vector", join(key, "normal"), out["normal"])
+    kind = out["type"]
+    for name in raw:
+        if name not in _RIGID_COMMON and name not in RIGID_KEYS[kind]:
+            raise CaseError(
+                f"is not a key of a {kind} (it takes {', '.join(RIGID_KEYS[kind])})",
+                join(key, name),
+                raw[name],
+            )
+    needed = ("point", "normal", "width") if kind == "plane" else ("center", "radius")
+    for name in needed:
+        if name not in raw:
+            raise CaseError(
+                f"required key is missing (a {kind} needs {', '.join(needed)})", join(key, name)
+            )
+    for name in ("normal", "axis"):
+        if name in out and not any(out[name]):
+            raise CaseError("must not be the zero vector", join(key, name), out[name])
+    if "arc" in out:
+        arc = out["arc"]
+        if len(arc) != 2 or not 0.0 < arc[1] - arc[0] <= 360.0:
+            raise CaseError(
+                "expected [start, end] in degrees with 0 < end - start <= 360", join(key, "arc"), arc
+            )
 
 
 _RIGID = Table(
@@ -1083,12 +1133,77 @@ _RIGID = Table(
             "set name, unique among supports and rigid bodies; reactions are reported by it",
             type_text="non-empty string, unique",
         ),
-        "type": Key(String(("plane",)), "plane", "", "the body's shape: a flat platen"),
-        "point": Key(Point(), REQUIRED, "mm", "the centre of its contact surface"),
-        "normal": Key(Point(), REQUIRED, "-", "normal pointing from the platen into the body"),
-        "width": Key(POSITIVE, REQUIRED, "mm", "length (2D) or side (3D) of the platen"),
+        "type": Key(
+            String(("plane", "cylinder")),
+            "plane",
+            "",
+            "the body's shape: a flat platen, or a cylinder (a circle in 2D: a roller or an "
+            "indenter)",
+        ),
+        "point": Key(
+            Point(), ABSENT, "mm", "the centre of a platen's contact surface", default_text="plane"
+        ),
+        "normal": Key(
+            Point(),
+            ABSENT,
+            "-",
+            "normal pointing from the platen into the body",
+            default_text="plane",
+        ),
+        "width": Key(
+            POSITIVE,
+            ABSENT,
+            "mm",
+            "length (2D) or side (3D) of the platen",
+            default_text="plane",
+        ),
+        "center": Key(
+            Point(),
+            ABSENT,
+            "mm",
+            "centre of a cylinder's circle (2D) or of its axis (3D)",
+            default_text="cylinder",
+        ),
+        "radius": Key(
+            POSITIVE,
+            ABSENT,
+            "mm",
+            "radius of a cylinder's contact surface, more than half the particle spacing",
+            default_text="cylinder",
+        ),
+        "axis": Key(
+            NumberList(Number()),
+            ABSENT,
+            "-",
+            "direction of a 3D cylinder's axis (normalised)",
+            type_text="`[x, y, z]`, not zero",
+            default_text="cylinder, 3D",
+        ),
+        "length": Key(
+            POSITIVE,
+            ABSENT,
+            "mm",
+            "length of a 3D cylinder along its axis (rings of wall particles at the spacing)",
+            default_text="cylinder, 3D",
+        ),
+        "arc": Key(
+            NumberList(Number()),
+            ABSENT,
+            "deg",
+            "2D: only the arc [start, end] (counter-clockwise from +x) carries wall particles, "
+            "e.g. the half facing the body",
+            type_text="`[start, end]`, 0 < end - start <= 360",
+            default_text="the whole circle",
+        ),
+        "friction": Key(
+            Number(0.0),
+            0.0,
+            "-",
+            "Coulomb coefficient mu of its contacts: a tangential spring that slips at mu x "
+            "the normal force (explicit `[dynamics]` runs only; 0: central forces only)",
+        ),
         "displacement": _displacement_key(
-            "the platen's displacement at full load, by component; omitted ones are held"
+            "the rigid body's displacement at full load, by component; omitted ones are held"
         ),
     },
     rule=_rigid_rule,

@@ -272,6 +272,7 @@ class DynamicRunner(LoadHistoryRunner):
         self.masses = dof_masses(model, run.options.density)
         self.velocity = np.zeros((model.particles.count, model.dim))
         self.damped = 0.0
+        self.tangential: Array | None = None  # the friction springs' (pldem.friction)
 
     # -- what the session asks ---------------------------------------------------
     def progress(self, state: State) -> float:
@@ -283,11 +284,14 @@ class DynamicRunner(LoadHistoryRunner):
         return state.step * self.plan.dt
 
     def snapshot(self) -> dict[str, Array]:
-        """Velocity and damped energy of the current state (the checkpoint's solver arrays)."""
-        return {
+        """Velocity, damped energy and friction history (the checkpoint's solver arrays)."""
+        out = {
             "dynamics_velocity": self.velocity.copy(),
             "dynamics_damped": np.array(self.damped),
         }
+        if self.tangential is not None:
+            out["dynamics_tangential"] = self.tangential.copy()
+        return out
 
     def restore(self, snapshot: dict[str, Array]) -> None:
         """Continue from :meth:`snapshot`."""
@@ -297,6 +301,8 @@ class DynamicRunner(LoadHistoryRunner):
                 raise ValueError(f"checkpoint velocity of shape {v.shape}")
             self.velocity = v.copy()
             self.damped = float(snapshot["dynamics_damped"])
+            if "dynamics_tangential" in snapshot:
+                self.tangential = np.asarray(snapshot["dynamics_tangential"], dtype=float).copy()
 
     def kinetic_energy(self) -> float:
         """Kinetic energy (N mm) of the free DOFs at the current velocity."""
@@ -372,6 +378,7 @@ class DynamicRunner(LoadHistoryRunner):
                 velocity=self.velocity,
                 damped=self.damped,
                 removed=removed,
+                tangential=self.tangential,
             )
             new = res.state
             if not (np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity))):
@@ -385,4 +392,5 @@ class DynamicRunner(LoadHistoryRunner):
                 for step, bond, lf, q in removed
             )
             self.state, self.velocity, self.damped = new, res.velocity, res.damped
+            self.tangential = res.tangential
             yield self.record(new, 0, 0, len(removed), 0), new

@@ -63,6 +63,7 @@ from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_blocks, pair_response
 from .fracture import bonds_to_break, find_fragments
+from .friction import tangential_force, tangential_step
 from .loading import loaded_set
 from .model import Model
 from .particles import Particles
@@ -107,6 +108,10 @@ def stiffness_row_sums(model: Model, u: Array, intact: NDArray[np.bool_]) -> Arr
         out[:, d] = np.bincount(model.pairs.i, row[:, d], n) + np.bincount(
             model.pairs.j, row[:, d], n
         )
+    fr = model.friction
+    if fr is not None:  # a tangential spring K_t (I - p p^T), bounded by K_t I: 2 K_t a row
+        for end in (model.pairs.i[fr.pairs], model.pairs.j[fr.pairs]):
+            out += np.bincount(end, 2.0 * fr.stiffness, n)[:, None]
     return out.ravel()
 
 
@@ -218,8 +223,8 @@ class DynamicRecord:
 class DynamicsResult:
     """Outcome of :func:`integrate`.
 
-    Final state and velocity [n, dim] (mm/s), records, time reached and step (s), and the energy
-    taken by damping so far (N mm).
+    Final state and velocity [n, dim] (mm/s), records, time reached and step (s), the energy
+    taken by damping so far (N mm) and the friction springs' history.
     """
 
     state: State
@@ -228,6 +233,8 @@ class DynamicsResult:
     dt: float
     records: list[DynamicRecord] = field(default_factory=list)
     damped: float = 0.0
+    tangential: Array | None = None
+    """The friction springs' history [k, dim] (mm, :mod:`pldem.friction`); None without."""
 
 
 def _load_path(load: float | Callable[[float], float], lam0: float) -> Callable[[float], float]:
@@ -249,6 +256,7 @@ def integrate(
     callback: Callable[[DynamicRecord], None] | None = None,
     damped: float = 0.0,
     removed: list[tuple[int, int, float, float]] | None = None,
+    tangential: Array | None = None,
 ) -> DynamicsResult:
     """Integrate the equations of motion with velocity Verlet.
 
@@ -275,6 +283,13 @@ def integrate(
         Energy taken by damping before ``state`` (N mm), when continuing a run.
     removed : list, optional
         Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed.
+    tangential : ndarray, shape [k, dim], optional
+        History of the friction springs of ``model.friction`` (mm) at ``state``
+        (default zero: none stretched), when continuing a run.
+
+    The Coulomb friction of ``model.friction`` (:mod:`pldem.friction`) adds its
+    tangential forces to the internal force; its work (elastic and slip,
+    trapezoidal rule over every DOF) is booked as ``dissipated``.
 
     The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
     the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
@@ -313,6 +328,13 @@ def integrate(
     p_ext = external(new.load_factor)
     resp = pair_response(model, new.u, new.intact)
     f = internal_force(model, resp)
+    fr = model.friction
+    xi: Array | None = None
+    if fr is not None:
+        fi, fj = model.pairs.i[fr.pairs], model.pairs.j[fr.pairs]
+        xi = np.zeros((fr.pairs.size, model.dim)) if tangential is None else tangential.copy()
+        f_fr = tangential_force(fr, fi, fj, xi, model.particles.count)
+        f = f + f_fr
     c = opts.viscous_damping
     alpha = opts.local_damping
     records: list[DynamicRecord] = []
@@ -356,6 +378,7 @@ def integrate(
         u_c_old = u[lay.prescribed].copy()
         p_old = p_ext[free]
         du_free = dt * v_half
+        u_start = u.copy() if fr is not None else u
         u[free] += du_free
         t += dt
         lam = float(path(t))
@@ -379,6 +402,15 @@ def integrate(
                 n_free_frag = int(np.unique(new.fragment[~new.active]).size)
                 resp = pair_response(model, new.u, new.intact)
         f = internal_force(model, resp)
+        if fr is not None and xi is not None:
+            du = (u - u_start).reshape(-1, model.dim)
+            xi, _ = tangential_step(
+                fr, fi, fj, du, resp.p[fr.pairs], resp.F[fr.pairs], resp.in_contact[fr.pairs], xi
+            )
+            f_fr_new = tangential_force(fr, fi, fj, xi, model.particles.count)
+            new.dissipated += 0.5 * float(np.dot(f_fr + f_fr_new, du.ravel()))
+            f_fr = f_fr_new
+            f = f + f_fr
         new.external_work += 0.5 * float(
             np.dot(f_c_old + f[lay.prescribed], u[lay.prescribed] - u_c_old)
         ) + 0.5 * float(np.dot(p_old + p_ext[free], du_free))
@@ -398,7 +430,9 @@ def integrate(
             broken_since = 0
     new.response = resp
     new.internal_force = f
-    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records, float(damped))
+    return DynamicsResult(
+        new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), xi
+    )
 
 
 # -- dynamic relaxation -----------------------------------------------------------------
@@ -484,6 +518,8 @@ def relax(
         The relaxed state (with ``response`` and ``internal_force`` like a Newton
         solve) and what happened.  Bonds are not broken here.
     """
+    if model.friction is not None:
+        raise ValueError("dynamic relaxation does not take friction; use the explicit run")
     opts = options or RelaxOptions()
     rtol = opts.rtol if tol is None else tol
     max_steps = opts.max_steps if max_steps is None else max_steps

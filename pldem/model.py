@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 
 from .bonds import PairTable
 from .constraints import DirichletSet, DofLayout, dof_layout
+from .friction import Friction
 from .loads import ExternalLoads
 from .many_body import VolumetricTerm, build_volumetric
 from .pair_laws import LennardJonesLaw, contact_coefficient, peak_ratio
@@ -74,6 +75,9 @@ class Model:
         The many-body term of Eq. 8 (:mod:`pldem.many_body`); None: pairs only.
     loads : ExternalLoads or None
         Prescribed forces (:mod:`pldem.loads`); None: displacements only.
+    friction : Friction or None
+        Coulomb friction of rigid-body contacts (:mod:`pldem.friction`), taken by the
+        explicit run only; None: central contact forces only.
     """
 
     particles: Particles
@@ -85,6 +89,7 @@ class Model:
     contact: bool = True
     volumetric: VolumetricTerm | None = None
     loads: ExternalLoads | None = None
+    friction: Friction | None = None
 
     @property
     def dim(self) -> int:

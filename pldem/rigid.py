@@ -1,30 +1,36 @@
-"""Rigid bodies: plane platens that push on the body through the granular contact law.
+"""Rigid bodies: plane platens and cylinders (rollers, indenters) that push on the body
+through the granular contact law.
 
 Contract
 --------
-A :class:`RigidPlane` (one ``[[rigid_bodies]]`` table) is a flat platen: in 2D a
-segment of length ``width`` centred at ``point``, in 3D a square of side ``width``,
-with the unit ``normal`` pointing into the body.  :func:`attach_planes` lines each
-platen with a row (2D) or a square grid (3D) of *wall particles* at the body's
-spacing, radius half of it, their centres one radius behind the contact surface
-(so the surface through ``point`` is where their surfaces are), and returns
+A :class:`RigidPlane` (one ``[[rigid_bodies]]`` table, ``type = "plane"``) is a flat
+platen: in 2D a segment of length ``width`` centred at ``point``, in 3D a square of
+side ``width``, with the unit ``normal`` pointing into the body.  A
+:class:`RigidCylinder` (``type = "cylinder"``) is, in 2D, a circle of ``radius``
+about ``center`` (a roller support or an indenter; optionally only the arc between
+two angles), in 3D a cylinder of ``radius`` and ``length`` about the unit ``axis``
+through ``center``.  :func:`attach_rigid_bodies` lines each body with *wall
+particles* at the body's spacing, radius half of it, whose surfaces lie on the
+body's surface (a platen's centres one radius behind its plane, a cylinder's one
+radius inside its mantle, on rings of radius ``radius - spacing / 2``), and returns
 
 * the body's particles followed by the wall particles (the body's indices are
   unchanged, so supports and forces built on the body stay valid),
 * the pair table with the pairs between a body particle and a wall particle
   within the horizon appended as *contact-only* pairs
   (:attr:`pldem.bonds.CutCause.RIGID`; wall-wall pairs are not made), and
-* one :class:`pldem.constraints.DirichletSet` per platen prescribing every
+* one :class:`pldem.constraints.DirichletSet` per rigid body prescribing every
   component of its wall particles to move by ``displacement`` x the load factor.
 
-The platen therefore touches the body exactly as two particles whose bond is
+The rigid body therefore touches the body exactly as two particles whose bond is
 broken do (Eqs. 9-10, ``docs/model.md`` section 3): no force until the
 surfaces meet, then the stiffness ``K0`` of a bond at first contact, rising.
 Everything downstream (the tangent, Newton, reactions per set, work, MPI,
 explicit dynamics, output) treats the wall particles as prescribed particles;
-the platen's reaction is that of its set.  A row of touching particles is a
+the body's reaction is that of its set.  A row of touching particles is a
 slightly rough surface: the contact forces are central between particles, so
-it resists tangential sliding only through its bumps (no friction law).
+it resists tangential sliding only through its bumps, unless a Coulomb
+``friction`` coefficient is given (:mod:`pldem.friction`, explicit runs only).
 Contact carries no stiffness before it closes, so the supports of the body
 must hold its rigid modes by themselves (a symmetry support, say).
 """
@@ -68,6 +74,47 @@ class RigidPlane:
     normal: tuple[float, ...]
     width: float
     displacement: tuple[float, ...]
+    friction: float = 0.0
+    """Coulomb coefficient ``mu`` of its contacts (0: central forces only)."""
+
+
+@dataclass(frozen=True)
+class RigidCylinder:
+    """One ``[[rigid_bodies]]`` table of ``type = "cylinder"``.
+
+    Attributes
+    ----------
+    name : str
+        The set name: the reactions are reported by it.
+    center : tuple of float, [dim]
+        Centre of the circle (2D) or mid-point of the axis (3D) (mm).
+    radius : float
+        Radius of the contact surface (mm), more than half the spacing.
+    displacement : tuple of float, [dim]
+        The cylinder's displacement at load factor 1 (mm); zeros hold it.
+    axis : tuple of float or None, [3]
+        Unit axis (3D); None in 2D.
+    length : float
+        Length along the axis (3D, mm); unused in 2D.
+    arc : tuple of float or None
+        2D: the arc ``(start, end)`` in degrees counter-clockwise from +x that
+        carries wall particles (``end > start``); None: the whole circle.
+    friction : float
+        Coulomb coefficient ``mu`` of its contacts (0: central forces only).
+    """
+
+    name: str
+    center: tuple[float, ...]
+    radius: float
+    displacement: tuple[float, ...]
+    axis: tuple[float, ...] | None = None
+    length: float = 0.0
+    arc: tuple[float, float] | None = None
+    friction: float = 0.0
+
+
+RigidBody = RigidPlane | RigidCylinder
+"""A ``[[rigid_bodies]]`` table of either type."""
 
 
 def _tangents(normal: Array) -> Array:
@@ -80,8 +127,48 @@ def _tangents(normal: Array) -> Array:
     return np.stack([t1, np.cross(normal, t1)])
 
 
-def wall_positions(plane: RigidPlane, spacing: float) -> Array:
-    """Centres [k, dim] (mm) of a platen's wall particles, at ``spacing`` along it."""
+def _angles(span: float, ring: float, spacing: float, closed: bool) -> Array:
+    """Angles [k] (rad) from 0 to ``span`` of centres at most ``spacing`` apart on a ring."""
+    if closed:
+        count = max(math.ceil(span * ring / spacing - 1e-9), 3)
+        return span * np.arange(count) / count
+    count = max(math.ceil(span * ring / spacing - 1e-9), 1) + 1
+    return span * np.arange(count) / (count - 1)
+
+
+def cylinder_positions(cylinder: RigidCylinder, spacing: float) -> Array:
+    """Centres [k, dim] (mm) of a cylinder's wall particles, ``spacing / 2`` inside its mantle.
+
+    2D: one ring (or arc) of radius ``radius - spacing / 2``, the centres at most
+    ``spacing`` apart along it; 3D: such rings at ``spacing`` along the axis, as
+    many as fit in ``length`` (centred on ``center``).
+    """
+    ring = cylinder.radius - 0.5 * spacing
+    if not ring > 0.0:
+        raise ValueError(
+            f"radius {cylinder.radius!r} must exceed half the particle spacing {spacing!r}"
+        )
+    centre = np.asarray(cylinder.center, dtype=float)
+    if cylinder.axis is None:
+        start, end = (0.0, 360.0) if cylinder.arc is None else cylinder.arc
+        span = math.radians(end - start)
+        closed = cylinder.arc is None or end - start >= 360.0
+        theta = math.radians(start) + _angles(min(span, 2 * math.pi), ring, spacing, closed)
+        return centre + ring * np.stack([np.cos(theta), np.sin(theta)], axis=1)
+    e = np.asarray(cylinder.axis, dtype=float)  # unit (the case normalises it)
+    t1, t2 = _tangents(e)
+    theta = _angles(2 * math.pi, ring, spacing, True)
+    count = max(int(math.floor(cylinder.length / spacing + 1e-9)) + 1, 1)
+    along = spacing * (np.arange(count) - 0.5 * (count - 1))
+    rings = ring * (np.cos(theta)[:, None] * t1 + np.sin(theta)[:, None] * t2)  # [k, 3]
+    return (centre + along[:, None, None] * e + rings[None, :, :]).reshape(-1, 3)
+
+
+def wall_positions(body: RigidBody, spacing: float) -> Array:
+    """Centres [k, dim] (mm) of a rigid body's wall particles, at ``spacing`` along it."""
+    if isinstance(body, RigidCylinder):
+        return cylinder_positions(body, spacing)
+    plane = body
     n = np.asarray(plane.normal, dtype=float)  # unit (the case normalises it)
     count = max(int(math.floor(plane.width / spacing + 1e-9)) + 1, 1)
     along = spacing * (np.arange(count) - 0.5 * (count - 1))
@@ -91,13 +178,13 @@ def wall_positions(plane: RigidPlane, spacing: float) -> Array:
     return np.asarray(plane.point, dtype=float) - 0.5 * spacing * n + offsets
 
 
-def attach_planes(
+def attach_rigid_bodies(
     particles: Particles,
     pairs: PairTable,
-    planes: tuple[RigidPlane, ...],
+    planes: tuple[RigidBody, ...],
     horizon: float,
 ) -> tuple[Particles, PairTable, tuple[DirichletSet, ...]]:
-    """The body with its platens' wall particles, their contact pairs and their sets.
+    """The body with its rigid bodies' wall particles, their contact pairs and their sets.
 
     Parameters
     ----------
@@ -105,8 +192,8 @@ def attach_planes(
         The body, ``n`` particles.
     pairs : PairTable
         The body's pairs.
-    planes : tuple of RigidPlane
-        The platens.
+    planes : tuple of RigidPlane or RigidCylinder
+        The rigid bodies.
     horizon : float
         Pair cut-off in mean radii (as :func:`pldem.bonds.find_pairs`).
 
@@ -114,7 +201,7 @@ def attach_planes(
     -------
     Particles, PairTable, tuple of DirichletSet
         ``n + k`` particles (the body's first), the pairs with the body-wall
-        pairs appended (contact-only), and one prescribed set per platen.
+        pairs appended (contact-only), and one prescribed set per rigid body.
     """
     if not planes:
         return particles, pairs, ()

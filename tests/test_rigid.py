@@ -47,6 +47,14 @@ normal = [0.0, -1.0]
 width = 20.0
 displacement = { y = DISP }
 """
+INDENTER = """
+[[rigid_bodies]]
+name = "indenter"
+type = "cylinder"
+center = [5.0, 13.5]         # its lowest wall particle touches the top row's middle one
+radius = 3.0
+displacement = { y = -0.001 }
+"""
 TOP = """
 [[supports]]
 name = "top"
@@ -148,12 +156,30 @@ load_factors = [1e-4, 1.0]
             ("displacement = { y = DISP }", "displacement = { z = 0.1 }"),
             "rigid_bodies[0].displacement.z",
         ),
-        (('name = "platen"', 'name = "platen"\ntype = "cylinder"'), "rigid_bodies[0].type"),
+        (('name = "platen"', 'name = "platen"\ntype = "sphere"'), "rigid_bodies[0].type"),
+        (('name = "platen"', 'name = "platen"\ntype = "cylinder"'), "rigid_bodies[0].point"),
+        (("width = 20.0", "width = 20.0\nfriction = -0.1"), "rigid_bodies[0].friction"),
+        (("width = 20.0", "width = 20.0\nfriction = 0.3"), "rigid_bodies[0].friction"),
+        (("width = 20.0", "width = 20.0\nradius = 3.0"), "rigid_bodies[0].radius"),
+        ((INDENTER, INDENTER.replace("radius = 3.0\n", "")), "rigid_bodies[0].radius"),
+        ((INDENTER, INDENTER.replace("radius = 3.0", "radius = 0.4")), "rigid_bodies[0].radius"),
+        ((INDENTER, INDENTER.replace("radius = 3.0", "radius = 0.0")), "rigid_bodies[0].radius"),
+        ((INDENTER, INDENTER + "arc = [90.0, 90.0]\n"), "rigid_bodies[0].arc"),
+        ((INDENTER, INDENTER + "arc = [0.0, 400.0]\n"), "rigid_bodies[0].arc"),
+        ((INDENTER, INDENTER + "arc = [0.0]\n"), "rigid_bodies[0].arc"),
+        ((INDENTER, INDENTER + "axis = [0.0, 0.0, 1.0]\n"), "rigid_bodies[0].axis"),
+        ((INDENTER, INDENTER + "length = 2.0\n"), "rigid_bodies[0].length"),
+        ((INDENTER, INDENTER + "width = 2.0\n"), "rigid_bodies[0].width"),
+        ((INDENTER, INDENTER.replace("[5.0, 13.5]", "[5.0, 13.5, 0.0]")), "rigid_bodies[0].center"),
+        ((INDENTER, INDENTER.replace("[5.0, 13.5]", "[5.0, 40.0]")), "rigid_bodies"),
     ],
 )
 def test_bad_rigid_bodies_name_key_and_value(tmp_path, capsys, change, key):
+    """The platen's table, or the indenter's in place of it (INDENTER replaced), broken
+    one key at a time; a friction on an implicit run is refused (explicit runs only)."""
     case = tmp_path / "bad.toml"
-    case.write_text(BLOCK + PLATEN.replace(*change).replace("DISP", "-0.001"))
+    text = PLATEN if change[0] != INDENTER else INDENTER
+    case.write_text(BLOCK + text.replace(*change).replace("DISP", "-0.001"))
     assert main(["run", str(case), "-o", str(tmp_path / "out"), "-q"]) == 2
     err = capsys.readouterr().err
     assert key in err and err.count("\n") == 1 and "Traceback" not in err
@@ -235,3 +261,166 @@ steps = 2
     top, bottom = rec[-1].reactions["platen"][2], rec[-1].reactions["bottom"][2]
     assert top > 0 > bottom or top < 0 < bottom
     assert top == pytest.approx(-bottom, rel=1e-7)
+
+
+# -- cylinders -----------------------------------------------------------------------------
+BEAM = """
+[material]
+E = 2.0e4
+tensile_strength = 50.0
+[particles]
+spacing = 1.0
+[geometry]
+width = 40.0
+height = 6.0
+[potential]
+horizon = 5.0
+[[supports]]
+name = "load"
+region = { xmin = 18.9, xmax = 21.1, ymin = 5.9, ymax = 6.1 }
+fixed = ["x"]
+displacement = { y = -1e-5 }
+[loading]
+steps = 1
+loaded_set = "load"
+"""
+POINT_SUPPORTS = """
+[[supports]]
+name = "left"
+region = { xmin = 1.9, xmax = 2.1, ymin = -0.1, ymax = 0.1 }
+fixed = ["y"]
+[[supports]]
+name = "right"
+region = { xmin = 37.9, xmax = 38.1, ymin = -0.1, ymax = 0.1 }
+fixed = ["y"]
+"""
+ROLLERS = """
+[[rigid_bodies]]
+name = "left"
+type = "cylinder"
+center = [2.0, -3.5]        # its top at y = -0.5, the bottom row's surface
+radius = 3.0
+arc = [0.0, 180.0]          # the half facing the beam
+[[rigid_bodies]]
+name = "right"
+type = "cylinder"
+center = [38.0, -3.5]
+radius = 3.0
+arc = [0.0, 180.0]
+"""
+
+
+def test_three_point_bending_on_rollers_is_the_point_supported_beam_in_series_with_k0():
+    """A 40 x 6 mm beam (41 x 7 particles) bent by its three top-middle particles over a
+    span of 36 mm.  On two held rollers (radius 3 mm, upper half-circles) each roller
+    touches the one particle above its crest, so the beam is the point-supported one in
+    series with two contact springs of ``K0`` carrying half the load each:
+    ``1 / k = 1 / k_points + 1 / (2 K0)``.  Measured: 1.0e-5 relative (the contact law's
+    stiffening over the 10 nm step), the rollers 10.5 % softer than the points; each
+    roller carries half the load and their sum is the loader's."""
+    points = build_setup(parse_case(BEAM + POINT_SUPPORTS)).make_runner().run()[-1]
+    setup = build_setup(parse_case(BEAM + ROLLERS))
+    model = setup.model
+    rigid = model.pairs.cut_by == CutCause.RIGID
+    assert np.count_nonzero(rigid & (model.constants.contact_gap == 0.0)) == 2
+    rollers = setup.make_runner().run()[-1]
+    k_points = points.reaction / points.displacement
+    k = rollers.reaction / rollers.displacement
+    expected = 1.0 / (1.0 / k_points + 1.0 / (2.0 * model.law.K0))
+    print(k_points, k, expected)
+    assert k == pytest.approx(expected, rel=1e-4)
+    assert k < 0.95 * k_points  # the contacts are a real compliance here
+    load = rollers.reactions["load"][1]
+    left, right = rollers.reactions["left"][1], rollers.reactions["right"][1]
+    assert left == pytest.approx(right, rel=1e-7) and left + right == pytest.approx(-load, rel=1e-7)
+
+
+def test_cylinder_wall_particles_lie_on_the_circle_and_the_arc():
+    """2D: the wall particles' outer surfaces are on the circle (to 1e-12 mm), at most a
+    spacing apart; an arc keeps only its angles, both ends included."""
+    from pldem.rigid import RigidCylinder, cylinder_positions
+
+    full = RigidCylinder("c", (1.0, -2.0), 3.0, (0.0, 0.0))
+    w = cylinder_positions(full, 1.0)
+    radius = np.linalg.norm(w - [1.0, -2.0], axis=1) + 0.5
+    np.testing.assert_allclose(radius, 3.0, rtol=0, atol=1e-12)
+    assert w.shape[0] == 16  # ceil(2 pi 2.5 / 1)
+    gaps = np.linalg.norm(w - np.roll(w, 1, axis=0), axis=1)
+    assert gaps.max() <= 1.0 and gaps.min() > 0.95
+    arc = cylinder_positions(RigidCylinder("c", (0.0, 0.0), 3.0, (0.0, 0.0), arc=(0.0, 180.0)), 1.0)
+    angle = np.degrees(np.arctan2(arc[:, 1], arc[:, 0]))
+    assert angle.min() == pytest.approx(0.0, abs=1e-12) and angle.max() == pytest.approx(180.0)
+    assert np.all(arc[:, 1] >= -1e-12)
+
+
+def test_a_2d_indenter_is_k0_in_series_with_a_point_load_and_stiffens():
+    """A circular indenter (radius 3 mm) pushed into the 10 x 10 mm block: at first contact
+    (1 nm) it touches the top row's middle particle only, so it is one contact of ``K0`` in
+    series with the block loaded by that particle: ``1 / k = 1 / k_point + 1 / K0``
+    (measured: 4.6e-4 above it); pushed in to 2 um it stiffens (more particles meet the circle and
+    each contact stiffens: the secant stiffness 2.9 times the first, no bond broken), and
+    its reaction is the support's at every step."""
+    first = run(INDENTER.replace("-0.001", "-1e-6"), 0.0, "[loading]\nsteps = 1\n")
+    setup, (rec,) = first
+    point = """
+[[supports]]
+name = "middle"
+region = { xmin = 4.9, xmax = 5.1, ymin = 9.9, ymax = 10.1 }
+displacement = { y = -1e-6 }
+"""
+    _, (ref,) = run(point, 0.0, "[loading]\nsteps = 1\n")
+    k0 = rec.reactions["indenter"][1] / -1e-6
+    k_point = ref.reactions["middle"][1] / -1e-6
+    expected = 1.0 / (1.0 / k_point + 1.0 / setup.model.law.K0)
+    print(k0, k_point, expected)
+    assert k0 == pytest.approx(expected, rel=1e-3)
+    _, recs = run(INDENTER.replace("-0.001", "-0.002"), 0.0, "[loading]\nsteps = 4\n")
+    for r in recs:
+        top, bottom = r.reactions["indenter"][1], r.reactions["bottom"][1]
+        assert top == pytest.approx(-bottom, rel=1e-7, abs=1e-9)
+    assert recs[-1].broken_bonds == 0
+    k_end = recs[-1].reactions["indenter"][1] / -0.002
+    print(k_end / k0)
+    assert k_end > 2.0 * k0
+
+
+def test_a_3d_cylinder_lies_on_the_cube_along_a_line_and_balances_the_support():
+    """3D: a cylinder of radius 2 mm and length 4 mm along y, on the 4 mm cube's top: rings
+    of 10 wall particles at 5 positions along the axis, their surfaces on the mantle (to
+    1e-12 mm), touching the 5 top particles under its lowest line; its reaction is the
+    support's."""
+    text = (
+        SOLID_3D
+        + """lower = [0.0, 0.0, 0.0]
+upper = [4.0, 4.0, 4.0]
+[potential]
+horizon = 5.0
+[[supports]]
+name = "bottom"
+region = "back"
+fixed = ["x", "y", "z"]
+[[rigid_bodies]]
+name = "roller"
+type = "cylinder"
+center = [2.0, 2.0, 6.5]
+axis = [0.0, 2.0, 0.0]
+radius = 2.0
+length = 4.0
+displacement = { z = -1e-4 }
+[loading]
+steps = 2
+"""
+    )
+    setup = build_setup(parse_case(text))
+    model = setup.model
+    walls = model.constraints[-1]
+    assert walls.indices.size == 50
+    w = model.particles.positions[walls.indices]
+    off_axis = np.linalg.norm((w - [2.0, 2.0, 6.5])[:, [0, 2]], axis=1)
+    np.testing.assert_allclose(off_axis + 0.5, 2.0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.unique(w[:, 1]), [0.0, 1.0, 2.0, 3.0, 4.0], atol=1e-12)
+    rigid = model.pairs.cut_by == CutCause.RIGID
+    assert np.count_nonzero(rigid & (model.constants.contact_gap == 0.0)) == 5
+    rec = setup.make_runner().run()
+    top, bottom = rec[-1].reactions["roller"][2], rec[-1].reactions["bottom"][2]
+    assert top < 0 < bottom and top == pytest.approx(-bottom, rel=1e-7)
