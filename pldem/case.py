@@ -70,6 +70,7 @@ from .constraints import DirichletSet
 from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, plan_run
 from .equilibrium import NewtonOptions, OpeningControl
 from .files import MAX_CASE_BYTES, UnusableFileError, check_regular, read_text
+from .friction import rigid_friction
 from .geometry import (
     box_halfspaces,
     convex_halfspaces,
@@ -102,7 +103,6 @@ from .mesh_particles import (
     mesh_region,
     read_mesh,
 )
-from .friction import rigid_friction
 from .model import Model, build_model
 from .overrides import (
     Override,
@@ -291,7 +291,7 @@ class Support:
     components: tuple[int, ...]
     values: tuple[float, ...]
     rigid: RigidBody | None = None
-    """A ``[[rigid_bodies]]`` platen or cylinder: its wall particles, not ``region``, are the set."""
+    """A ``[[rigid_bodies]]`` platen or cylinder: its wall particles are the set."""
 
     @property
     def max_value(self) -> float:

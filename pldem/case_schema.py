@@ -1093,7 +1093,7 @@ RIGID_KEYS = {
     "plane": ("point", "normal", "width"),
     "cylinder": ("center", "radius", "axis", "length", "arc"),
 }
-"""The shape keys each ``[[rigid_bodies]]`` type takes (``axis`` and ``length``: 3D, ``arc``: 2D)."""
+"""The shape keys of each ``[[rigid_bodies]]`` type (``axis``, ``length``: 3D; ``arc``: 2D)."""
 _RIGID_COMMON = ("name", "type", "displacement", "friction")
 
 
@@ -1120,7 +1120,9 @@ def _rigid_rule(raw: dict, out: dict, key: str) -> None:
         arc = out["arc"]
         if len(arc) != 2 or not 0.0 < arc[1] - arc[0] <= 360.0:
             raise CaseError(
-                "expected [start, end] in degrees with 0 < end - start <= 360", join(key, "arc"), arc
+                "expected [start, end] in degrees with 0 < end - start <= 360",
+                join(key, "arc"),
+                arc,
             )
 
 
@@ -1581,8 +1583,8 @@ SCHEMA = Table(
             TableArray(_RIGID),
             [],
             "",
-            "rigid platens moved or held, touching the body through the contact law of "
-            "Eqs. 9-10 (docs/model.md, section 14)",
+            "rigid platens and cylinders moved or held, touching the body through the contact "
+            "law of Eqs. 9-10 (docs/model.md, section 14)",
         ),
         "forces": Key(
             TableArray(_FORCE),

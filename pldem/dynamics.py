@@ -430,9 +430,7 @@ def integrate(
             broken_since = 0
     new.response = resp
     new.internal_force = f
-    return DynamicsResult(
-        new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), xi
-    )
+    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), xi)
 
 
 # -- dynamic relaxation -----------------------------------------------------------------

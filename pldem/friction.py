@@ -84,9 +84,7 @@ def rigid_friction(
     return Friction(chosen.astype(np.int64), mu[chosen], np.full(chosen.size, float(stiffness)))
 
 
-def tangential_force(
-    friction: Friction, i: IndexArray, j: IndexArray, xi: Array, n: int
-) -> Array:
+def tangential_force(friction: Friction, i: IndexArray, j: IndexArray, xi: Array, n: int) -> Array:
     """Internal force [n * dim] (N) of the tangential springs ``K_t xi`` [k, dim]."""
     dim = xi.shape[1]
     fp = friction.stiffness[:, None] * xi

@@ -1,5 +1,4 @@
-"""Rigid bodies: plane platens and cylinders (rollers, indenters) that push on the body
-through the granular contact law.
+"""Rigid bodies: platens and cylinders that push on the body through the contact law.
 
 Contract
 --------

@@ -358,8 +358,9 @@ def test_a_2d_indenter_is_k0_in_series_with_a_point_load_and_stiffens():
     (1 nm) it touches the top row's middle particle only, so it is one contact of ``K0`` in
     series with the block loaded by that particle: ``1 / k = 1 / k_point + 1 / K0``
     (measured: 4.6e-4 above it); pushed in to 2 um it stiffens (more particles meet the circle and
-    each contact stiffens: the secant stiffness 2.9 times the first, no bond broken), and
-    its reaction is the support's at every step."""
+    each contact stiffens: the secant stiffness 2.9 times the first, no bond broken), its
+    reaction is the support's at every step, and Newton needs at most 2 more iterations a
+    step than with the top row pushed."""
     first = run(INDENTER.replace("-0.001", "-1e-6"), 0.0, "[loading]\nsteps = 1\n")
     setup, (rec,) = first
     point = """
@@ -382,6 +383,11 @@ displacement = { y = -1e-6 }
     k_end = recs[-1].reactions["indenter"][1] / -0.002
     print(k_end / k0)
     assert k_end > 2.0 * k0
+    # the contact's switch and stiffening cost Newton little: measured 5, 4, 3, 3 iterations
+    # against 4, 3, 3, 3 for the block pushed by its top row
+    _, by_top = run(TOP, -0.002, "[loading]\nsteps = 4\n")
+    for r, t in zip(recs, by_top):
+        assert r.newton_iterations <= t.newton_iterations + 2
 
 
 def test_a_3d_cylinder_lies_on_the_cube_along_a_line_and_balances_the_support():
