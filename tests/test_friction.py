@@ -131,3 +131,44 @@ def test_an_interrupted_frictional_run_resumes_bit_identically(tmp_path):
     assert np.any(ck.solver["dynamics_tangential"])
     assert run_cli.main(["-o", str(out), "-q", "--resume"]) == 0
     assert (out / "history.csv").read_text() == (ref / "history.csv").read_text()
+
+
+def test_in_3d_the_friction_force_is_mu_n_against_the_sliding_direction():
+    """3D: a 4 x 4 x 3 mm block (simple cubic, 1 mm) pressed 2 um onto a platen of
+    mu = 0.4 by its top face, which also moves by (4, 3) um in the plane: it slides, the
+    platen's in-plane reaction reaches mu N (measured 0.39981 N per N), and the block's
+    drag on the platen (minus its reaction) points along the top's motion (to 0.01
+    degrees)."""
+    from _builders import SOLID_3D
+
+    text = (
+        SOLID_3D.replace("tensile_strength = 5.0", "tensile_strength = 50.0")
+        + """lower = [0.0, 0.0, 0.0]
+upper = [4.0, 4.0, 3.0]
+[potential]
+horizon = 5.0
+[[supports]]
+name = "top"
+region = "front"
+displacement = { x = 0.004, y = 0.003, z = -0.002 }
+[[rigid_bodies]]
+name = "base"
+point = [2.0, 2.0, -0.5]
+normal = [0.0, 0.0, 1.0]
+width = 10.0
+friction = 0.4
+[loading]
+loaded_set = "top"
+[dynamics]
+density = 2.4e-9
+duration = 2e-4
+viscous_damping = 2e5
+"""
+    )
+    records = build_setup(parse_case(text)).make_runner().run()
+    base = np.array([r.reactions["base"] for r in records])
+    ratio = np.hypot(base[:, 0], base[:, 1]) / np.abs(base[:, 2])
+    print(ratio.max(), ratio[-1])
+    assert ratio.max() == pytest.approx(0.4, rel=1e-3) and ratio.max() <= 0.4 * (1 + 1e-9)
+    angle = np.degrees(np.arctan2(-base[-1, 1], -base[-1, 0]))
+    assert angle == pytest.approx(np.degrees(np.arctan2(3.0, 4.0)), abs=0.01)
