@@ -48,7 +48,7 @@ class CutCause(IntEnum):
     BOUNDARY = 4
     """It leaves the body through its outline or mesh surface (or crosses a zero-width slit)."""
     RIGID = 5
-    """It joins the body to a rigid platen's wall particle (:mod:`pldem.rigid`): contact only."""
+    """It joins the body to a rigid body's wall particle (:mod:`pldem.rigid`): contact only."""
 
 
 @dataclass(frozen=True)

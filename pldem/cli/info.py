@@ -126,11 +126,11 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
         if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline or g.bodies) and count == 0:
             continue  # a rectangle/box has no boundary that could cut a bond
         if cause is CutCause.RIGID and count == 0:
-            continue  # no platen
+            continue  # no rigid body
         what = (
             boundary
             if cause is CutCause.BOUNDARY
-            else "platen"
+            else "rigid bodies"
             if cause is CutCause.RIGID
             else cause.name.lower()
         )
