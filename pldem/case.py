@@ -121,7 +121,13 @@ from .particles import (
     lattice_offsets,
     refit_radii,
 )
-from .rigid import RigidBody, RigidCylinder, RigidPlane, attach_rigid_bodies
+from .rigid import (
+    RigidBody,
+    RigidCylinder,
+    RigidPlane,
+    attach_rigid_bodies,
+    inside_cylinder,
+)
 from .shapes import (
     CURVED,
     Primitive,
@@ -1511,11 +1517,20 @@ def _build_setup(case: Case) -> Setup:
     loads = _loads(case, particles)
     planes = tuple(s.rigid for s in case.supports if s.rigid is not None)
     for k, body in enumerate(planes):
-        if isinstance(body, RigidCylinder) and not body.radius > 0.5 * spacing:
+        if not isinstance(body, RigidCylinder):
+            continue
+        if not body.radius > 0.5 * spacing:
             raise CaseError(
                 f"must exceed half the particle spacing {spacing:g} (the wall particles' radius)",
                 f"rigid_bodies[{k}].radius",
                 body.radius,
+            )
+        if np.any(inside_cylinder(body, particles.positions, 1e-9 * spacing)):
+            raise CaseError(
+                "puts particle centres of the body inside the cylinder (it must touch the "
+                "body from outside)",
+                f"rigid_bodies[{k}].center",
+                list(body.center),
             )
     if planes:  # the wall particles follow the body's, whose indices the sets above keep
         particles, pairs, walls = _core(

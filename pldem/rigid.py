@@ -163,6 +163,19 @@ def cylinder_positions(cylinder: RigidCylinder, spacing: float) -> Array:
     return (centre + along[:, None, None] * e + rings[None, :, :]).reshape(-1, 3)
 
 
+def inside_cylinder(cylinder: RigidCylinder, points: Array, tolerance: float) -> NDArray[np.bool_]:
+    """Whether each of ``points`` [k, dim] lies more than ``tolerance`` (mm) inside the surface."""
+    offset = points - np.asarray(cylinder.center, dtype=float)
+    if cylinder.axis is None:
+        return np.linalg.norm(offset, axis=1) < cylinder.radius - tolerance
+    e = np.asarray(cylinder.axis, dtype=float)
+    along = offset @ e
+    radial = np.linalg.norm(offset - along[:, None] * e, axis=1)
+    return (radial < cylinder.radius - tolerance) & (
+        np.abs(along) < 0.5 * cylinder.length - tolerance
+    )
+
+
 def wall_positions(body: RigidBody, spacing: float) -> Array:
     """Centres [k, dim] (mm) of a rigid body's wall particles, at ``spacing`` along it."""
     if isinstance(body, RigidCylinder):

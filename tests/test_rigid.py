@@ -172,6 +172,7 @@ load_factors = [1e-4, 1.0]
         ((INDENTER, INDENTER + "width = 2.0\n"), "rigid_bodies[0].width"),
         ((INDENTER, INDENTER.replace("[5.0, 13.5]", "[5.0, 13.5, 0.0]")), "rigid_bodies[0].center"),
         ((INDENTER, INDENTER.replace("[5.0, 13.5]", "[5.0, 40.0]")), "rigid_bodies"),
+        ((INDENTER, INDENTER.replace("[5.0, 13.5]", "[5.0, 12.0]")), "rigid_bodies[0].center"),
     ],
 )
 def test_bad_rigid_bodies_name_key_and_value(tmp_path, capsys, change, key):
