@@ -182,7 +182,9 @@ def pair_response(
         q = np.flatnonzero(~intact)
         # contact while the gap e + g0 is negative: exact, whereas s < s_c would depend on
         # the round-off of s_c + gap (a pair at rest would touch or not by chance)
-        q = q[e[q] + c.contact_gap[q] < 0.0]
+        gap = e[q] + c.contact_gap[q]
+        # a granular assembly's touching pairs (gap 0) carry K0 and no force (Model)
+        q = q[gap <= 0.0] if model.closed_at_touch else q[gap < 0.0]
         if q.size:
             in_contact[q] = True
             sq, sc, cc, nc = s[q], c.contact_s[q], c.contact_c[q], law.contact_exponent

@@ -49,6 +49,8 @@ class CutCause(IntEnum):
     """It leaves the body through its outline or mesh surface (or crosses a zero-width slit)."""
     RIGID = 5
     """It joins the body to a rigid platen's wall particle (:mod:`pldem.rigid`): contact only."""
+    COHESIONLESS = 6
+    """The body is cohesionless (``potential.bonds = false``): every pair is contact only."""
 
 
 @dataclass(frozen=True)

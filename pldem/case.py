@@ -1273,8 +1273,10 @@ def build_body(case: Case, mesh: MeshBody | None = None) -> tuple[Particles, Pai
         mark(bonds_leaving(region, x, pairs.i, pairs.j, spacing), CutCause.BOUNDARY)
     elif len(g.bodies) > 1:  # a single primitive is convex: no bond between its sites leaves it
         mark(segments_leave_union(g.bodies, p, q, tol), CutCause.BOUNDARY)
+    if not pot.bonds:  # a granular assembly: contact only, whatever else cuts its pairs
+        mark(np.ones(pairs.count, dtype=bool), CutCause.COHESIONLESS)
     bonded = cut_by == CutCause.NONE
-    if not bonded.any():
+    if pot.bonds and not bonded.any():
         raise CaseError("the body has no bond", "potential.horizon", pot.horizon)
     # (sites of a perturbed lattice may come within (1 - 2 x 0.45) spacings of each other)
     closest = 0.2 if g.mesh_mode == "cells" else 0.05 if case.particles.irregular else 1.0
@@ -1559,6 +1561,7 @@ def _build_setup(case: Case) -> Setup:
         cal.volumetric_modulus,
         cal.reference_weight or None,
         loads,
+        not pot.bonds,
     )
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)

@@ -217,6 +217,15 @@ class Potential(Options):
     contact: bool = option(
         True, Boolean(), "", "broken and never-bonded pairs repel on contact (Eqs. 9-10)"
     )
+    bonds: bool = option(
+        True,
+        Boolean(),
+        "",
+        "`false` makes the body cohesionless (a granular assembly): no pair is bonded, every "
+        "pair touches through the contact law of Eqs. 9-10 alone, with the contact stiffness "
+        "K0 and hard core the calibration of `material.E` and `tensile_strength` gives the "
+        "bonds (docs/model.md, Granular assemblies)",
+    )
     contact_exponent: float = option(
         3.0,
         Number(1.0, MAX_EXPONENT, open_low=True),
@@ -619,7 +628,24 @@ def _many_body_rule(raw: dict, out: dict, key: str) -> None:
         )
 
 
+def _bonds_rule(raw: dict, out: dict, key: str) -> None:
+    """A cohesionless body needs the contact law and has no bonds for the many-body term."""
+    potential = raw.get("potential", {})
+    if potential.get("bonds", True) is not False:
+        return
+    for name in ("contact", "many_body"):
+        if potential.get(name, name == "contact") is not (name == "contact"):
+            raise CaseError(
+                "a cohesionless body (potential.bonds = false) "
+                + ("touches only through the contact law" if name == "contact"
+                   else "has no bonds for the many-body term"),
+                f"potential.{name}",
+                potential[name],
+            )  # fmt: skip
+
+
 def _top_rule(raw: dict, out: dict, key: str) -> None:
+    _bonds_rule(raw, out, key)
     _loaded_set_rule(raw, out, key)
     _dimension_rule(raw, out, key)
     _softening_rule(raw, out, key)

@@ -149,6 +149,9 @@ def find_fragments(
 ) -> tuple[NDArray[np.int64], NDArray[np.bool_]]:
     """Label connected pieces and find the free ones.
 
+    Pieces are joined by intact bonds, and in a granular assembly
+    (:attr:`pldem.model.Model.closed_at_touch`) by the contacts touching at rest too.
+
     Returns
     -------
     fragment : ndarray of int, shape [n]
@@ -158,7 +161,10 @@ def find_fragments(
         ``False`` for particles in a piece with no prescribed DOF.
     """
     n = model.particles.count
-    b = np.flatnonzero(intact)
+    if model.closed_at_touch:  # a granular assembly: touching particles hold each other
+        b = np.flatnonzero(intact | (model.constants.contact_gap == 0.0))
+    else:
+        b = np.flatnonzero(intact)
     graph = sp.coo_matrix(
         (np.ones(b.size), (model.pairs.i[b], model.pairs.j[b])), shape=(n, n)
     ).tocsr()

@@ -35,6 +35,9 @@ from .particles import Particles
 
 Array = NDArray[np.float64]
 
+TOUCHING = 1e-9
+"""Relative distance within which two particles of a granular assembly touch exactly."""
+
 
 @dataclass(frozen=True)
 class PairConstants:
@@ -74,6 +77,11 @@ class Model:
         The many-body term of Eq. 8 (:mod:`pldem.many_body`); None: pairs only.
     loads : ExternalLoads or None
         Prescribed forces (:mod:`pldem.loads`); None: displacements only.
+    closed_at_touch : bool
+        A granular assembly (``potential.bonds = false``): contact pairs that
+        touch (gap exactly 0, at rest) carry the contact stiffness ``K0`` (and no
+        force), so that a packing at rest has a tangent; otherwise a contact
+        closes only once its gap is negative.
     """
 
     particles: Particles
@@ -85,6 +93,7 @@ class Model:
     contact: bool = True
     volumetric: VolumetricTerm | None = None
     loads: ExternalLoads | None = None
+    closed_at_touch: bool = False
 
     @property
     def dim(self) -> int:
@@ -122,6 +131,7 @@ def build_model(
     volumetric_modulus: float = 0.0,
     reference_weight: float | None = None,
     loads: ExternalLoads | None = None,
+    closed_at_touch: bool = False,
 ) -> Model:
     """Derive per-pair constants and the DOF layout and bundle them into a :class:`Model`.
 
@@ -129,6 +139,8 @@ def build_model(
     (:func:`pldem.many_body.build_volumetric`); 0 is the pair potential alone.
     ``reference_weight`` (mm^2): its bulk ``W_ref`` (None: the largest ``W_i``).
     ``loads``: prescribed forces, rows [n, dim] per term (:mod:`pldem.loads`).
+    ``closed_at_touch``: a granular assembly (:attr:`Model.closed_at_touch`); pairs
+    within ``TOUCHING`` (relative) of ``r_i + r_j`` then touch exactly (gap 0).
     """
     constraints = tuple(constraints)
     for s in constraints:
@@ -140,6 +152,8 @@ def build_model(
     # Contact where the surfaces touch, or at the reference distance for a pair that starts
     # closer (irregular mesh-cell neighbours): no contact-only pair pushes at rest.
     touch = np.minimum(particles.radii[pairs.i] + particles.radii[pairs.j], L)
+    if closed_at_touch:  # a packing's touching discs are at r_i + r_j only to round-off
+        touch = np.where(touch >= L * (1.0 - TOUCHING), L, touch)
     # Contact hard core placed like the cohesive one of a touching pair: the same
     # compressive response whether a nearest bond is intact or broken (docs/model.md).
     contact_s = touch * law.critical_strain / (rho - 1.0)
@@ -165,4 +179,7 @@ def build_model(
         for t in loads.terms:
             if t.forces.shape != (particles.count, particles.dim):
                 raise ValueError(f"force {t.name!r} has shape {t.forces.shape}, not [n, dim]")
-    return Model(particles, pairs, law, constraints, constants, layout, contact, volumetric, loads)
+    return Model(
+        particles, pairs, law, constraints, constants, layout, contact, volumetric, loads,
+        closed_at_touch,
+    )  # fmt: skip

@@ -140,7 +140,10 @@ def decompose(
     if model.volumetric is not None:
         volumetric = restrict_volumetric(model.volumetric, particles, complete[particles])
     loads = restrict_loads(model.loads, particles)
-    local = Model(lp, lt, model.law, (), lc, layout, model.contact, volumetric, loads)
+    local = Model(
+        lp, lt, model.law, (), lc, layout, model.contact, volumetric, loads,
+        model.closed_at_touch,
+    )  # fmt: skip
 
     index, counts = petsc_numbering(model, owner)
     dof_owned = np.zeros(gdofs.size, dtype=bool)
