@@ -184,12 +184,14 @@ def pair_response(
         # the round-off of s_c + gap (a pair at rest would touch or not by chance)
         gap = e[q] + c.contact_gap[q]
         # a granular assembly's touching pairs (gap 0) carry K0 and no force (Model)
-        q = q[gap <= 0.0] if model.closed_at_touch else q[gap < 0.0]
+        touching = gap == 0.0 if model.closed_at_touch else np.zeros(q.size, dtype=bool)
+        closed = (gap < 0.0) | touching
+        q, touching = q[closed], touching[closed]
         if q.size:
             in_contact[q] = True
             sq, sc, cc, nc = s[q], c.contact_s[q], c.contact_c[q], law.contact_exponent
             F[q] = pl.contact_force(sq, sc, cc, nc)
-            K[q] = pl.contact_stiffness(sq, sc, cc, nc)
+            K[q] = np.where(touching, law.K0, pl.contact_stiffness(sq, sc, cc, nc))
             energy[q] = pl.contact_energy(sq, sc, cc, nc)
     weight = energy_mb = None
     if model.volumetric is not None:  # Eq. 8: extra tension along the intact bonds

@@ -21,7 +21,7 @@ a ``seed`` is given, and the same seed gives the same packing bit for bit
   for good; a disc that rolls past the equator of its support falls again.
   Radii are equal, or drawn uniformly from ``[r_min, r_max]`` (polydisperse).
 * :func:`packing_fraction`: the fraction of a window covered by discs,
-  measured on a regular grid of sample points (deterministic).
+  integrated disc by disc over the chords inside the window.
 * :func:`overlaps`: the largest relative overlap ``1 - d / (r_i + r_j)`` of
   any two discs (0 when none overlap).
 
@@ -166,6 +166,10 @@ def _roll(
         return ck + rho * np.array([math.cos(th), math.sin(th)])
 
     velocity = sense * np.array([-math.sin(theta0), math.cos(theta0)])
+    if (p[0] >= width - r * (1.0 + 1e-12) and velocity[0] > 0) or (
+        p[0] <= r * (1.0 + 1e-12) and velocity[0] < 0
+    ):
+        return p, "wall", -1  # against the wall it rolls towards: it rests there
     best, what, other = span, "free", -1
     # floor: centre height r
     s = (r - ck[1]) / rho
@@ -295,21 +299,24 @@ def deposit_discs(
 
 def packing_fraction(
     centres: Array, radii: Array, lower: tuple[float, float], upper: tuple[float, float],
-    points: int = 400,
+    nodes: int = 256,
 ) -> float:  # fmt: skip
-    """Fraction of the window ``[lower, upper]`` (mm) covered by discs.
+    """Fraction of the window ``[lower, upper]`` (mm) covered by non-overlapping discs.
 
-    Measured on a ``points`` x ``points`` grid of cell centres (the error is of
-    the order of the grid cell over the disc size).
+    The area of every disc inside the window is integrated over its chords,
+    ``x = x_c + r sin(phi)``, by the midpoint rule with ``nodes`` points (each
+    chord clipped to the window; about 1e-5 relative for a disc the window cuts).
     """
-    xs = [np.linspace(lo, hi, points, endpoint=False) + 0.5 * (hi - lo) / points
-          for lo, hi in zip(lower, upper)]  # fmt: skip
-    grid = np.stack([g.ravel() for g in np.meshgrid(*xs, indexing="ij")], axis=1)
-    tree = cKDTree(centres)
-    dist, idx = tree.query(grid, k=min(6, centres.shape[0]))
-    dist, idx = np.atleast_2d(dist.T).T, np.atleast_2d(idx.T).T
-    inside = np.any(dist <= radii[np.minimum(idx, centres.shape[0] - 1)], axis=1)
-    return float(np.mean(inside))
+    (x0, y0), (x1, y1) = lower, upper
+    xc, yc, r = centres[:, 0], centres[:, 1], radii
+    lo = np.arcsin(np.clip((x0 - xc) / r, -1.0, 1.0))
+    hi = np.arcsin(np.clip((x1 - xc) / r, -1.0, 1.0))
+    t = (np.arange(nodes) + 0.5) / nodes
+    phi = lo[:, None] + (hi - lo)[:, None] * t[None, :]  # [n, nodes]
+    half = r[:, None] * np.cos(phi)
+    chord = np.clip(yc[:, None] + half, y0, y1) - np.clip(yc[:, None] - half, y0, y1)
+    area = np.sum(chord * half, axis=1) * (hi - lo) / nodes
+    return float(np.sum(area) / ((x1 - x0) * (y1 - y0)))
 
 
 def overlaps(centres: Array, radii: Array) -> float:

@@ -1,0 +1,166 @@
+"""Granular assemblies: cohesionless bodies (``potential.bonds = false``) and ``pldem.packing``.
+
+What is asserted: a cohesionless body has no bond and carries no force at rest; the
+hexagonal packing of ``cases/granular_packing_compression.toml`` between nesting platens
+follows the analytic response of its contact chains (the nonlinear law of Eq. 10 on 20
+contacts, geometry included) to round-off, with the side walls' reaction that the chains'
+thrust implies; the regular packings are the lattices they claim to be; the gravity
+deposition is seeded, bit for bit, leaves no two discs overlapping, rests every disc, and
+fills 0.80-0.85 of the plane for equal discs (Visscher-Bolsterli-type deposition, about
+0.82); bad keys fail with one line.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pldem import pair_laws as pl
+from pldem.bonds import CutCause
+from pldem.case import build_setup, read_case
+from pldem.cli import main
+from pldem.packing import (
+    cubic_packing,
+    deposit_discs,
+    fcc_packing,
+    hexagonal_packing,
+    overlaps,
+    packing_fraction,
+    square_packing,
+)
+from pldem.particles import lattice_box
+
+CASE = Path(__file__).resolve().parent.parent / "cases" / "granular_packing_compression.toml"
+H = math.sqrt(3.0) / 2.0  # row pitch of the packing (mm)
+
+
+def analytic_platen_force(model, closing: float) -> tuple[float, float]:
+    """Platen force (N) and one side wall's (N) of the affinely compressed hexagonal packing.
+
+    The 8 contacts of every inclined chain from platen to platen shorten alike: each row
+    closes by ``d = closing / 8``, an inclined contact has length
+    ``r = sqrt(1/4 + (H - d)^2)`` and pushes with ``|F(r - 1)|`` of Eq. 10; the top
+    platen bears on 20 contacts, each side wall on the 4 end discs of the even rows,
+    each pushed by two contacts.
+    """
+    law = model.law
+    s_c = law.critical_strain / (pl.peak_ratio(law.n) - 1.0)  # touching length 1 mm
+    c = pl.contact_coefficient(law.K0, s_c, law.contact_exponent)
+    d = closing / 8.0
+    r = math.sqrt(0.25 + (H - d) ** 2)
+    force = abs(float(pl.contact_force(s_c + (r - 1.0), s_c, c, law.contact_exponent)))
+    return 20.0 * force * (H - d) / r, 4.0 * 2.0 * force * 0.5 / r
+
+
+def test_cohesionless_body_has_no_bond_and_no_force_at_rest():
+    setup = build_setup(read_case(str(CASE)))
+    model = setup.model
+    body = model.particles.count - 20  # two platens of 10 wall particles
+    assert body == 74 and model.closed_at_touch
+    assert not model.pairs.bonded.any()
+    inner = model.pairs.j < body
+    assert np.all(model.pairs.cut_by[inner] == CutCause.COHESIONLESS)
+    assert np.all(model.pairs.cut_by[~inner] == CutCause.RIGID)
+    # every touching pair sits exactly at contact: 67 in rows, 6 x 20 between them, 2 x 20
+    # with the platens
+    touching = np.flatnonzero(model.constants.contact_gap == 0.0)
+    assert touching.size == 67 + 120 + 40
+    from pldem.assembly import internal_force, pair_response
+    from pldem.state import initial_state
+
+    state = initial_state(model)
+    response = pair_response(model, state.u, state.intact)
+    assert np.all(internal_force(model, response) == 0.0)
+    # and the touching pairs carry K0, so the packing at rest has a tangent
+    assert np.all(response.K[touching] == pytest.approx(model.law.K0))
+
+
+def test_hexagonal_packing_between_platens_matches_its_contact_chains():
+    """The case as shipped: 10 steps to a closing of 6 um (the contacts shorten by 40 % of
+    their hard-core distance, the secant stiffness triples); the platen force is the
+    analytic one within 1e-9, the side walls' too, the symmetry support carries nothing."""
+    setup = build_setup(read_case(str(CASE)))
+    records = setup.make_runner().run()
+    assert len(records) == 10
+    for rec in records:
+        closing = -2.0 * rec.displacement
+        platen, wall = analytic_platen_force(setup.model, closing)
+        assert -rec.reaction == pytest.approx(platen, rel=1e-9)
+        assert rec.reactions["bottom_platen"][1] == pytest.approx(platen, rel=1e-9)
+        assert rec.reactions["left"][0] == pytest.approx(wall, rel=1e-9)
+        assert abs(rec.reactions["centre"][1]) < 1e-9 * platen
+    # the law stiffens: the last secant is about 3 x the initial slope 20 (3/4) K0 / 8
+    slope = 20.0 * 0.75 * setup.model.law.K0 / 8.0
+    secant = -records[-1].reaction / 0.006
+    assert 2.8 < secant / slope < 3.2
+
+
+def test_regular_packings_are_the_lattices():
+    x, r = hexagonal_packing(0.5, 11, 7)
+    lattice = lattice_box("triangular", (0.0, 0.0), (10.5, 5.2), 1.0)
+    assert np.allclose(np.sort(x, axis=0), np.sort(lattice.positions, axis=0), atol=1e-12)
+    assert overlaps(x, r) < 1e-12
+    # windows of whole periods: exactly pi / (2 sqrt 3) and pi / 4; any window: within 1 %
+    hexagonal, square = hexagonal_packing(0.5, 40, 46), square_packing(0.5, 40, 40)
+    dense, loose = math.pi / (2.0 * math.sqrt(3.0)), math.pi / 4.0
+    assert packing_fraction(*hexagonal, (5.0, 4 * H), (30.0, 32 * H)) == pytest.approx(dense)
+    assert packing_fraction(*square, (5.0, 5.0), (30.0, 30.0)) == pytest.approx(loose)
+    assert packing_fraction(*hexagonal, (5.1, 4.3), (30.0, 30.0)) == pytest.approx(dense, 0.01)
+    assert packing_fraction(*square, (5.2, 5.3), (30.1, 30.0)) == pytest.approx(loose, 0.01)
+    for centres, radii, count in (
+        (*cubic_packing(0.5, (3, 4, 5)), 60),
+        (*fcc_packing(0.5, (2, 2, 2)), 63),
+    ):
+        assert centres.shape == (count, 3) and overlaps(centres, radii) < 1e-12
+        d = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+        np.fill_diagonal(d, np.inf)
+        assert d.min(axis=1) == pytest.approx(1.0)  # every sphere touches a neighbour
+
+
+@pytest.mark.parametrize("radius", [0.5, (0.4, 0.6)])
+def test_deposition_is_seeded_rests_every_disc_and_overlaps_none(radius):
+    a = deposit_discs(300, 15.0, radius, seed=7)
+    b = deposit_discs(300, 15.0, radius, seed=7)
+    assert all(np.array_equal(u, v) for u, v in zip(a, b))  # bit for bit
+    assert not np.array_equal(a[0], deposit_discs(300, 15.0, radius, seed=8)[0])
+    centres, radii = a
+    assert overlaps(centres, radii) < 1e-12
+    assert np.all(centres[:, 1] >= radii * (1.0 - 1e-12))  # above the floor
+    assert np.all((centres[:, 0] >= radii * (1 - 1e-12)) & (centres[:, 0] <= 15.0 - radii + 1e-12))
+    # every disc rests: on the floor, or touching at least one disc below its centre
+    d = np.linalg.norm(centres[:, None] - centres[None], axis=2)
+    touch = np.abs(d - (radii[:, None] + radii[None])) < 1e-9
+    below = touch & (centres[None, :, 1] < centres[:, None, 1])
+    on_floor = np.abs(centres[:, 1] - radii) < 1e-9
+    assert np.all(on_floor | below.any(axis=1))
+
+
+@pytest.mark.parametrize(("radius", "band"), [(0.5, (0.80, 0.85)), ((0.4, 0.6), (0.79, 0.84))])
+def test_deposited_packing_fraction(radius, band):
+    """Away from the floor, the walls and the loose top: about 0.82 for equal discs."""
+    fractions = []
+    for seed in (1, 2, 3):
+        centres, radii = deposit_discs(500, 20.0, radius, seed=seed)
+        top = float(centres[:, 1].max())
+        fractions.append(packing_fraction(centres, radii, (2.0, 2.0), (18.0, top - 5.0)))
+    assert band[0] < float(np.mean(fractions)) < band[1]
+
+
+@pytest.mark.parametrize(
+    ("change", "key"),
+    [
+        ("bonds = false\nmany_body = true", "potential.many_body"),
+        ("bonds = false\ncontact = false", "potential.contact"),
+        ('bonds = "no"', "potential.bonds"),
+    ],
+)
+def test_bad_granular_keys_fail_with_one_line(tmp_path, capsys, change, key):
+    case = tmp_path / "bad.toml"
+    old = "bonds = false               # cohesionless: a granular assembly"
+    case.write_text(CASE.read_text().replace(old, change))
+    assert main(["run", str(case), "-o", str(tmp_path / "out"), "-q"]) == 2
+    err = capsys.readouterr().err
+    assert key in err and err.count("\n") == 1 and "Traceback" not in err
