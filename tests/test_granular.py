@@ -164,3 +164,63 @@ def test_bad_granular_keys_fail_with_one_line(tmp_path, capsys, change, key):
     assert main(["run", str(case), "-o", str(tmp_path / "out"), "-q"]) == 2
     err = capsys.readouterr().err
     assert key in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def isotropic_compression(centres, radii, width, strain, margin=1.5):
+    """Compress a packing by moving its outer shell affinely (``u = strain (x - x0)``).
+
+    The discs within ``margin`` (mm) of the floor, the walls (x = 0, ``width``) or
+    within ``2 margin`` of the top are prescribed, the others free; every pair is
+    contact-only (``closed_at_touch``), K0 = 1000 N/mm, critical strain 5e-4.
+    Returns the model, the records of 10 equal steps, the runner and the energy (N mm)
+    of the affine field at full strain (an upper bound of the equilibrium's: the
+    affine field is admissible and equilibrium minimises the energy).
+    """
+    from pldem.bonds import PairTable, find_pairs
+    from pldem.constraints import DirichletSet
+    from pldem.loading import LoadHistoryRunner
+    from pldem.model import build_model
+    from pldem.pair_laws import LennardJonesLaw
+    from pldem.particles import Particles
+
+    top = float(centres[:, 1].max())
+    particles = Particles(centres, radii, math.pi * radii**2, "custom", 1.0, 1.0)
+    found = find_pairs(particles, 2.5)
+    pairs = PairTable(
+        found.i, found.j, found.length, np.zeros(found.count, dtype=bool),
+        np.full(found.count, CutCause.COHESIONLESS, dtype=np.int8),
+    )  # fmt: skip
+    x, y = centres[:, 0], centres[:, 1]
+    inner = (x > margin) & (x < width - margin) & (y > margin) & (y < top - 2.0 * margin)
+    centre = np.array([0.5 * width, 0.5 * top])
+    sets = tuple(
+        DirichletSet(f"s{k}", np.array([k]), (0, 1), tuple(strain * (centres[k] - centre)))
+        for k in np.flatnonzero(~inner)
+    )
+    law = LennardJonesLaw(1000.0, 2.0, 5e-4)
+    model = build_model(particles, pairs, law, sets, closed_at_touch=True)
+    runner = LoadHistoryRunner(model, np.linspace(0.1, 1.0, 10), loaded=sets[-1].name)
+    records = runner.run()
+    c = model.constants
+    gap = np.linalg.norm(c.offset * (1.0 + strain), axis=1) - pairs.length + c.contact_gap
+    q = gap < 0.0
+    affine = pl.contact_energy(c.contact_s[q] + gap[q], c.contact_s[q], c.contact_c[q], 3.0)
+    return model, records, runner, float(affine.sum())
+
+
+def test_compression_of_the_packings_against_the_affine_bound():
+    """Isotropic compression (strain 2e-4, 12 % of the contacts' hard core) through an
+    affinely moved shell: the hexagonal packing deforms affinely (its energy is the affine
+    one to 1e-9); the deposited one relaxes below that bound, to 0.82 of it (Voigt's
+    bound, by the minimum of the potential energy; seed 3, 150 equal discs).  Both
+    energies match the work of the shell (trapezoidal rule, 0.2 %)."""
+    hexagonal = hexagonal_packing(0.5, 11, 13)
+    _, records, _, affine = isotropic_compression(*hexagonal, 10.0, -2e-4)
+    assert len(records) == 10
+    assert records[-1].energy == pytest.approx(affine, rel=1e-9)
+    centres, radii = deposit_discs(150, 10.0, 0.5, seed=3)
+    _, records, runner, affine = isotropic_compression(centres, radii, 10.0, -2e-4)
+    assert len(records) == 10 and not runner.stopped_reason
+    energy = records[-1].energy
+    assert 0.75 * affine < energy < affine
+    assert records[-1].external_work == pytest.approx(energy, rel=2e-3)
