@@ -84,7 +84,10 @@ def hexagonal_packing(
 def square_packing(
     radius: float, columns: int, rows: int, origin: tuple[float, float] = (0.0, 0.0)
 ) -> tuple[Array, Array]:
-    """Square packing of equal discs (centres ``2 r`` apart along x and y), as :func:`hexagonal_packing`."""
+    """Square packing of equal discs, centres ``2 r`` apart along x and y.
+
+    Parameters and returns as :func:`hexagonal_packing`.
+    """
     x = _rows(radius, columns, rows, 0.0, 2.0 * radius)
     return x + np.asarray(origin, dtype=float), np.full(x.shape[0], float(radius))
 
@@ -118,9 +121,7 @@ def fcc_packing(radius: float, cells: tuple[int, int, int]) -> tuple[Array, Arra
     return x, np.full(x.shape[0], float(radius))
 
 
-def _fall(
-    x0: float, top: float, r: float, c: Array, rad: Array, exclude: int
-) -> tuple[float, int]:
+def _fall(x0: float, top: float, r: float, c: Array, rad: Array, exclude: int) -> tuple[float, int]:
     """Height of the centre where a disc falling at ``x0`` from ``top`` first touches.
 
     Returns the height and the index of the disc it lands on (-1: the floor);
@@ -142,9 +143,7 @@ def _fall(
     return best, hit
 
 
-def _roll(
-    p: Array, k: int, r: float, c: Array, rad: Array, width: float
-) -> tuple[Array, str, int]:
+def _roll(p: Array, k: int, r: float, c: Array, rad: Array, width: float) -> tuple[Array, str, int]:
     """Roll the disc at ``p`` (touching disc ``k``) downhill around ``k`` to its next event.
 
     Returns the new centre and what stops it: ``"disc"`` (with the index of the
@@ -258,8 +257,10 @@ def deposit_discs(
     ValueError
         For a count below 1, a non-positive radius, or a width below one diameter.
     """
-    lo, hi = (radius, radius) if np.isscalar(radius) else radius  # type: ignore[misc]
-    lo, hi = float(lo), float(hi)
+    if isinstance(radius, tuple):
+        lo, hi = float(radius[0]), float(radius[1])
+    else:
+        lo = hi = float(radius)
     if count < 1 or not (0 < lo <= hi and math.isfinite(hi)):
         raise ValueError(f"need count >= 1 and 0 < r_min <= r_max, got {count!r}, {radius!r}")
     if not width >= 2.0 * hi:

@@ -60,9 +60,13 @@ def test_shipped_case_parses_and_builds(path):
     assert case.title
 
 
-RUN_IN_FULL = {"brazilian_disc": "tests/test_rigid.py"}
+RUN_IN_FULL = {
+    "brazilian_disc": "tests/test_rigid.py",
+    "granular_packing_compression": "tests/test_granular.py",
+}
 """Cases whose geometry is tied to their spacing (the disc's flats are its lattice rows
-at 1 mm), so no coarse copy exists; the test named runs them as shipped."""
+at 1 mm, the packing's platens nest in its rows), so no coarse copy exists; the test
+named runs them as shipped."""
 
 
 @pytest.mark.parametrize(
