@@ -224,3 +224,12 @@ def test_compression_of_the_packings_against_the_affine_bound():
     energy = records[-1].energy
     assert 0.75 * affine < energy < affine
     assert records[-1].external_work == pytest.approx(energy, rel=2e-3)
+
+
+def test_info_counts_the_cohesionless_pairs(capsys):
+    import re
+
+    assert main(["info", str(CASE)]) == 0
+    out = capsys.readouterr().out
+    assert re.search(r"\n  bonded +0\s", out) and re.search(r"\n    cohesionless +504\s", out)
+    assert re.search(r"\n    platen +132\s", out)
