@@ -233,3 +233,31 @@ def test_info_counts_the_cohesionless_pairs(capsys):
     out = capsys.readouterr().out
     assert re.search(r"\n  bonded +0\s", out) and re.search(r"\n    cohesionless +504\s", out)
     assert re.search(r"\n    platen +132\s", out)
+
+
+def test_touching_contacts_join_the_pieces_and_a_rattler_is_frozen():
+    """Section 7's pieces of a granular body are joined by touching contacts: a disc that
+    touches nothing (0.33 mm off the packing) is a free fragment, the rest is held."""
+    from pldem.bonds import PairTable, find_pairs
+    from pldem.constraints import DirichletSet
+    from pldem.model import build_model
+    from pldem.pair_laws import LennardJonesLaw
+    from pldem.particles import Particles
+    from pldem.state import initial_state
+
+    centres, radii = hexagonal_packing(0.5, 4, 3)
+    centres = np.vstack([centres, [[4.6, 0.0]]])  # 0.33 mm from the nearest disc (3.5, 0.87)
+    radii = np.append(radii, 0.5)
+    particles = Particles(centres, radii, math.pi * radii**2, "custom", 1.0, 1.0)
+    found = find_pairs(particles, 5.0)
+    pairs = PairTable(
+        found.i, found.j, found.length, np.zeros(found.count, dtype=bool),
+        np.full(found.count, CutCause.COHESIONLESS, dtype=np.int8),
+    )  # fmt: skip
+    law = LennardJonesLaw(1000.0, 2.0, 5e-4)
+    held = (DirichletSet("floor", np.arange(4), (0, 1), (0.0, 0.0)),)
+    granular = build_model(particles, pairs, law, held, closed_at_touch=True)
+    active = initial_state(granular).active
+    assert active[:12].all() and not active[12]
+    # without the granular rule nothing but the held row would be active
+    assert initial_state(build_model(particles, pairs, law, held)).active.sum() == 4
