@@ -60,6 +60,9 @@ def test_cohesionless_body_has_no_bond_and_no_force_at_rest():
     model = setup.model
     body = model.particles.count - 20  # two platens of 10 wall particles
     assert body == 74 and model.closed_at_touch
+    # the bonded lattice's calibration (E = 1e4 MPa, f_t = 2 MPa): K0 and the hard core
+    assert model.law.K0 == pytest.approx(1082.53, rel=1e-5)
+    assert np.all(model.constants.contact_s == pytest.approx(1.620e-3, rel=1e-3))
     assert not model.pairs.bonded.any()
     inner = model.pairs.j < body
     assert np.all(model.pairs.cut_by[inner] == CutCause.COHESIONLESS)
