@@ -316,6 +316,7 @@ class DynamicRunner(LoadHistoryRunner):
         self.velocity = np.zeros((local.particles.count, local.dim))
         self.plan = run
         self.damped = 0.0
+        self.tangential: Array | None = None  # the friction springs' (pldem.friction)
 
     # -- what the session asks ---------------------------------------------------
     def progress(self, state: State) -> float:
@@ -327,14 +328,17 @@ class DynamicRunner(LoadHistoryRunner):
         return state.step * self.plan.dt
 
     def snapshot(self) -> dict[str, Array]:
-        """Velocity [n, dim] (global) and damped energy of the current state (collective).
+        """Velocity [n, dim], damped energy and friction history [k, dim], global (collective).
 
         The checkpoint's solver arrays.
         """
-        return {
+        out = {
             "dynamics_velocity": self.share.global_u(self.velocity).copy(),
             "dynamics_damped": np.array(self.damped),
         }
+        if self.tangential is not None:
+            out["dynamics_tangential"] = self._global_springs(self.tangential)
+        return out
 
     def restore(self, snapshot: dict[str, Array]) -> None:
         """Continue from :meth:`snapshot`."""
@@ -345,6 +349,31 @@ class DynamicRunner(LoadHistoryRunner):
                 raise ValueError(f"checkpoint velocity of shape {v.shape}")
             self.velocity = np.array(self.share.local_particles(v), dtype=float)
             self.damped = float(snapshot["dynamics_damped"])
+            if "dynamics_tangential" in snapshot:
+                xi = np.asarray(snapshot["dynamics_tangential"], dtype=float)
+                self.tangential = xi[self._spring_ids()].copy()
+
+    def _spring_ids(self) -> NDArray[np.int64]:
+        """Index in the whole model's friction springs of each local one [k_local]."""
+        local, whole = self.model.friction, self.reference.friction
+        assert local is not None and whole is not None
+        position = np.full(self.reference.pairs.count, -1, dtype=np.int64)
+        position[whole.pairs] = np.arange(whole.pairs.size)
+        return position[self.share.global_pair_ids(local.pairs)]
+
+    def _global_springs(self, xi: Array) -> Array:
+        """The whole model's friction history [k, dim] from every process's owned springs."""
+        share = self.share
+        if not share.distributed:
+            return xi.copy()
+        local, whole = self.model.friction, self.reference.friction
+        assert local is not None and whole is not None and share.pair_owned is not None
+        own = share.pair_owned[local.pairs]
+        ids = share.comm.allgather(self._spring_ids()[own])
+        rows = share.comm.allgather(xi[own].reshape(-1)).reshape(-1, xi.shape[1])
+        out = np.zeros((whole.pairs.size, xi.shape[1]))
+        out[ids] = rows
+        return out
 
     def kinetic_energy(self) -> float:
         """Kinetic energy (N mm) of the free DOFs at the current velocity (collective)."""
@@ -422,6 +451,7 @@ class DynamicRunner(LoadHistoryRunner):
                 velocity=self.velocity,
                 damped=self.damped,
                 removed=removed,
+                tangential=self.tangential,
                 share=self.share,
                 exchange=self.exchange,
             )
@@ -438,4 +468,5 @@ class DynamicRunner(LoadHistoryRunner):
                 for step, bond, lf, q in removed
             )
             self.state, self.velocity, self.damped = new, res.velocity, res.damped
+            self.tangential = res.tangential
             yield self.record(new, 0, 0, len(removed), 0), new

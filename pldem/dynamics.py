@@ -63,6 +63,7 @@ from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_blocks, pair_response
 from .fracture import bonds_to_break, find_fragments
+from .friction import tangential_force, tangential_step
 from .loading import loaded_set
 from .model import Model
 from .particles import Particles
@@ -108,6 +109,10 @@ def stiffness_row_sums(model: Model, u: Array, intact: NDArray[np.bool_]) -> Arr
         out[:, d] = np.bincount(model.pairs.i, row[:, d], n) + np.bincount(
             model.pairs.j, row[:, d], n
         )
+    fr = model.friction
+    if fr is not None:  # a tangential spring K_t (I - p p^T), bounded by K_t I: 2 K_t a row
+        for end in (model.pairs.i[fr.pairs], model.pairs.j[fr.pairs]):
+            out += np.bincount(end, 2.0 * fr.stiffness, n)[:, None]
     return out.ravel()
 
 
@@ -219,8 +224,8 @@ class DynamicRecord:
 class DynamicsResult:
     """Outcome of :func:`integrate`.
 
-    Final state and velocity [n, dim] (mm/s), records, time reached and step (s), and the energy
-    taken by damping so far (N mm).
+    Final state and velocity [n, dim] (mm/s), records, time reached and step (s), the energy
+    taken by damping so far (N mm) and the friction springs' history.
     """
 
     state: State
@@ -229,6 +234,8 @@ class DynamicsResult:
     dt: float
     records: list[DynamicRecord] = field(default_factory=list)
     damped: float = 0.0
+    tangential: Array | None = None
+    """The friction springs' history [k, dim] (mm, :mod:`pldem.friction`); None without."""
 
 
 def _load_path(load: float | Callable[[float], float], lam0: float) -> Callable[[float], float]:
@@ -250,6 +257,7 @@ def integrate(
     callback: Callable[[DynamicRecord], None] | None = None,
     damped: float = 0.0,
     removed: list[tuple[int, int, float, float]] | None = None,
+    tangential: Array | None = None,
     share: Share | None = None,
     exchange: Callable[[Array], None] | None = None,
 ) -> DynamicsResult:
@@ -279,6 +287,10 @@ def integrate(
     removed : list, optional
         Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed
         (global bond ids, ascending within a step).
+    tangential : ndarray, shape [k, dim], optional
+        History of the friction springs of ``model.friction`` (mm) at ``state``
+        (default zero: none stretched), when continuing a run (the local springs with
+        ``share``).
     share : Share, optional
         This process's share of the model (:mod:`pldem.share`); ``model`` is then
         ``share.model``, the local one, ``state.u`` and ``velocity`` are local
@@ -297,6 +309,10 @@ def integrate(
     The owned forces are summed pair by pair in the same order as serially, so
     the trajectory and the removals do not depend on the number of processes;
     the reduced numbers differ by the order of their sums only.
+
+    The Coulomb friction of ``model.friction`` (:mod:`pldem.friction`) adds its
+    tangential forces to the internal force; its work (elastic and slip,
+    trapezoidal rule over every DOF) is booked as ``dissipated``.
 
     The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
     the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
@@ -353,6 +369,13 @@ def integrate(
     intact = share.local_pairs(new.intact)
     resp = pair_response(model, new.u, intact)
     f = internal_force(model, resp)
+    fr = model.friction
+    xi: Array | None = None
+    if fr is not None:
+        fi, fj = model.pairs.i[fr.pairs], model.pairs.j[fr.pairs]
+        xi = np.zeros((fr.pairs.size, model.dim)) if tangential is None else tangential.copy()
+        f_fr = tangential_force(fr, fi, fj, xi, model.particles.count)
+        f = f + f_fr
     c = opts.viscous_damping
     alpha = opts.local_damping
     records: list[DynamicRecord] = []
@@ -400,6 +423,7 @@ def integrate(
         u_c_own_old = u[pres_own].copy()
         p_old = p_ext[mov]
         du_free = dt * v_half
+        u_start = u.copy() if fr is not None else u
         u[mov] += du_free
         if exchange is not None:
             exchange(u)
@@ -429,6 +453,15 @@ def integrate(
                 n_free_frag = int(np.unique(new.fragment[~new.active]).size)
                 resp = pair_response(model, new.u, intact)
         f = internal_force(model, resp)
+        if fr is not None and xi is not None:
+            du = (u - u_start).reshape(-1, model.dim)
+            xi, _ = tangential_step(
+                fr, fi, fj, du, resp.p[fr.pairs], resp.F[fr.pairs], resp.in_contact[fr.pairs], xi
+            )
+            f_fr_new = tangential_force(fr, fi, fj, xi, model.particles.count)
+            new.dissipated += 0.5 * share.dot(f_fr + f_fr_new, du.ravel(), share.dof_owned)
+            f_fr = f_fr_new
+            f = f + f_fr
         # second half kick; the viscous part of d2 is implicit in v_{n+1} (so it never
         # limits dt), the local part uses the sign of v_{n+1/2}
         g = p_ext[mov] - f[mov]
@@ -457,7 +490,7 @@ def integrate(
             broken_since = 0
     new.response = resp
     new.internal_force = f
-    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records, float(damped))
+    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), xi)
 
 
 # -- dynamic relaxation -----------------------------------------------------------------
@@ -543,6 +576,8 @@ def relax(
         The relaxed state (with ``response`` and ``internal_force`` like a Newton
         solve) and what happened.  Bonds are not broken here.
     """
+    if model.friction is not None:
+        raise ValueError("dynamic relaxation does not take friction; use the explicit run")
     opts = options or RelaxOptions()
     rtol = opts.rtol if tol is None else tol
     max_steps = opts.max_steps if max_steps is None else max_steps

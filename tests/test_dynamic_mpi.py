@@ -168,6 +168,29 @@ def test_prescribed_forces_and_local_damping_give_the_serial_run(tmp_path):
     assert rows["broken_bonds"][-1] == 196 and rows["damped"][-1] > 0
 
 
+def test_friction_of_a_rigid_platen_gives_the_serial_run(tmp_path):
+    """The sliding block of tests/test_friction.py (Coulomb springs on the platen's
+    contacts, their history in the checkpoint): the serial run on 2 ranks, the springs'
+    history gathered bit for bit."""
+    from test_friction import CASE, MU
+
+    case = tmp_path / "slide.toml"
+    case.write_text(CASE.replace("SIDEWAYS", "5e-3").replace("MU", repr(MU)))
+    for name, n in (("serial", 1), ("mpi", 2)):
+        p = pldem_run(n, str(case), "-o", str(tmp_path / name))
+        assert p.returncode == 0, p.stdout + p.stderr
+    a = read_csv_columns(tmp_path / "serial" / "history.csv")
+    b = read_csv_columns(tmp_path / "mpi" / "history.csv")
+    for col in ("reaction", "reaction_base_x", "reaction_base_y", "dissipated", "external_work"):
+        np.testing.assert_allclose(b[col], a[col], rtol=0, atol=1e-13 * np.abs(a[col]).max())
+    assert abs(a["reaction_base_x"][-1]) > 0.25 * a["reaction_base_y"][-1] > 0  # it slides
+    with np.load(tmp_path / "serial" / "checkpoint.npz") as x:
+        with np.load(tmp_path / "mpi" / "checkpoint.npz") as y:
+            for key in ("u", "solver_dynamics_velocity", "solver_dynamics_tangential"):
+                assert np.array_equal(x[key], y[key]), key
+            assert np.any(x["solver_dynamics_tangential"])
+
+
 def test_interrupted_and_killed_runs_resume_to_the_serial_run(tmp_path):
     """SIGTERM to the ranks, then SIGKILL to mpirun and the ranks, each followed by
     ``--resume`` on 2 ranks (and once serially from the same checkpoint): the serial
