@@ -235,7 +235,7 @@ def test_info_counts_the_cohesionless_pairs(capsys):
     assert main(["info", str(CASE)]) == 0
     out = capsys.readouterr().out
     assert re.search(r"\n  bonded +0\s", out) and re.search(r"\n    cohesionless +504\s", out)
-    assert re.search(r"\n    platen +132\s", out)
+    assert re.search(r"\n    rigid bodies +132\s", out)
 
 
 def test_touching_contacts_join_the_pieces_and_a_rattler_is_frozen():
