@@ -190,6 +190,9 @@ class NewtonReport:
     linear_iterations: int = 0
 
 
+RATE_RTOL = 1e-6
+"""Relative residual of the solve of :meth:`EquilibriumSolver.load_rate` (a prediction)."""
+
 SHIFTS = (1e-10, 1e-8, 1e-6, 1e-4)
 """Levenberg shifts ``mu`` (relative to the diagonal) tried on a tangent that fails."""
 
@@ -349,6 +352,46 @@ class EquilibriumSolver:
                 report.negative_pivots = max(report.negative_pivots, self.system.negative_pivots())
             self.system.assemble(replace(resp, K=np.maximum(resp.K, 0.0)), active)
             return self.linear_solve(rhs, report, rtol)
+
+    def load_rate(self, state: State, control: PathControl | None = None) -> Array | None:
+        """The tangent response ``du/dt`` [n_local, dim] of the converged ``state``.
+
+        ``t`` is the load factor (``control`` None; mm per unit load factor) or the
+        opening read by ``control`` (mm per mm): the first-order change of the
+        equilibrium when ``t`` grows with the bond states of ``state`` fixed, from
+        one solve with its tangent (the kept factor, to a relative residual of
+        1e-6).  The load loop predicts from it where the next bond reaches
+        ``s_break`` (docs/model.md section 7).  None when the solve fails or the
+        opening does not respond to the load.
+        """
+        model, share = self.model, self.share
+        lay = model.layout
+        intact = share.local_pairs(state.intact)
+        active = self.active_dofs(state)
+        hist = state.max_elongation
+        self.system.begin(state.u, intact, share.local_particles(state.active), hist)
+        resp = pair_response(model, state.u, intact, self.options.tangent == "clipped", hist)
+        rate = np.zeros(model.n_dofs)
+        rate[lay.prescribed] = lay.prescribed_values
+        rhs = -apply_tangent(model, resp, rate)[lay.free]
+        if model.loads is not None:
+            rhs += model.loads.rate(state.load_factor)[lay.free]
+        rhs[~active] = 0.0
+        report = NewtonReport(False, state, 0)
+        try:
+            du_f = self.tangent_solve(resp, active, rhs, report, RATE_RTOL)
+        except LinearSolveError:
+            return None
+        if not share.comm.all(bool(np.all(np.isfinite(du_f)))):
+            return None
+        du_f[~active] = 0.0
+        rate[lay.free] = du_f
+        if control is not None:
+            per_unit = share.dot(control.vector(share), rate, share.dof_owned)
+            if not abs(per_unit) > 1e-300:
+                return None
+            rate /= per_unit
+        return rate.reshape(state.u.shape)
 
     def snapshot(self) -> dict[str, Array]:
         """What a resumed run needs to continue with the same kept factor (arrays)."""

@@ -576,8 +576,12 @@ class LoadHistoryRunner:
     ) -> tuple[State | None, NewtonReport]:
         """From a state past an event (``q > 1 + tol``), a state of lower load below it.
 
-        The load (or opening) is scaled down by ``1 / q`` per try, as for a linear
-        response, from the state past the event.  Returns ``(state below or None,
+        Each try lowers the load (or opening) to where, on the tangent of the last
+        state past the event, its bonds past ``s_break`` come back to it
+        (:meth:`_tangent_event`): Newton's method on the largest stretch ratio,
+        which approaches the event from above where the stretch is convex in the
+        load.  Without a usable tangent the load is scaled by ``1 / q``, as for a
+        response proportional to it.  Returns ``(state below or None,
         report of the last solve)``; the report is already within ``(1, 1 + tol]``
         when a try lands there.
         """
@@ -586,7 +590,9 @@ class LoadHistoryRunner:
         start = hi.state
         rep = hi
         for _ in range(self.stepping.max_event_iterations):
-            t = t_hi / q
+            t = self._tangent_event(start, 1.0 + 0.5 * tol)
+            if t is None or not (t < t_hi and abs(t - t_hi) < abs(t_hi)):
+                t = t_hi / q  # no usable tangent: as for a response proportional to t
             rep = self._solve(start, t)
             diag.add(rep)
             if not rep.converged:
@@ -598,6 +604,38 @@ class LoadHistoryRunner:
                 return None, rep
             t_hi, start = t, rep.state
         return None, rep
+
+    def _tangent_event(self, state: State, goal: float) -> float | None:
+        """Where the largest ``s / s_break`` reaches ``goal`` on the tangent of ``state``.
+
+        With ``du/dt`` of the converged ``state`` (:meth:`EquilibriumSolver.load_rate`)
+        each intact bond's ratio is linear in the controlled ``t``,
+        ``q_b + (t - t0) dq_b/dt``; the largest ``t`` at which none exceeds ``goal``
+        is the least ``t0 + (goal - q_b) / (dq_b/dt)`` over bonds with
+        ``dq_b/dt > 0``: from below the event, the first bond to reach it; from
+        above, where the last bond past it comes back.  One solve with the kept
+        factor, where a trial Newton solve costs several.  None when the solver
+        has no tangent (dynamic relaxation) or no bond stretches with ``t``.
+        """
+        load_rate = getattr(self.equilibrium, "load_rate", None)
+        if load_rate is None:
+            return None
+        rate = load_rate(state, self.control)
+        if rate is None:
+            return None
+        self._forces(state)
+        resp = state.response
+        assert resp is not None
+        model = self.model
+        s_break = model.constants.s_break
+        dq = np.einsum("md,md->m", resp.p, rate[model.pairs.j] - rate[model.pairs.i]) / s_break
+        intact = self.share.local_pairs(state.intact)
+        rising = intact & (dq > 0.0)
+        t0 = self.progress(state)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t_b = np.where(rising, (goal - resp.s / s_break) / dq, np.inf)
+        first = -self.share.pair_max(-t_b, initial=-np.inf)
+        return t0 + first if np.isfinite(first) else None
 
     def _locate_back(self, hi: NewtonReport, diag: StepDiagnostics) -> NewtonReport:
         """The state where the first bond past ``s_break`` in ``hi`` reaches it, at a lower load.

@@ -68,3 +68,54 @@ def test_energy_balance_closes_every_step(paper_plate):
     # these 40 steps, 4.7e-5 with 400 (measured; the square of the step)
     assert np.abs(work - rest).max() <= 5e-3 * work.max()
     assert all(h.released >= -1e-12 * work.max() for h in history)
+
+
+def test_event_prediction_saves_trial_solves(monkeypatch):
+    """Lowering the load to the event predicted on the tangent: same run, fewer solves.
+
+    docs/model.md section 7: scaling the load by ``1/q`` (the old first try, still
+    the fallback) needs several trial solves per lowering near a crack; the tangent's
+    prediction lands inside the tolerance in about one.  Measured on this 2.5 mm
+    plate (40 steps, 135 bonds): 93 trial solves instead of 381, 1469 Newton
+    iterations instead of 2346, the same removals in the same order.
+    """
+    from pldem.loading import LoadHistoryRunner
+
+    def run(predict: bool):
+        if not predict:
+            monkeypatch.setattr(LoadHistoryRunner, "_tangent_event", lambda self, s, g: None)
+        solves = {"lowering": 0}
+        below = LoadHistoryRunner._below_event
+        solve = LoadHistoryRunner._solve
+
+        def counted_solve(self, state, target):
+            if self._lowering:
+                solves["lowering"] += 1
+            return solve(self, state, target)
+
+        def counted_below(self, hi, diag):
+            self._lowering = True
+            try:
+                return below(self, hi, diag)
+            finally:
+                self._lowering = False
+
+        monkeypatch.setattr(LoadHistoryRunner, "_lowering", False, raising=False)
+        monkeypatch.setattr(LoadHistoryRunner, "_solve", counted_solve)
+        monkeypatch.setattr(LoadHistoryRunner, "_below_event", counted_below)
+        runner = build_setup(parse_case(coarse_case_text(steps=40))).make_runner()
+        history = runner.run()
+        monkeypatch.undo()
+        assert not runner.stopped_reason, runner.stopped_reason
+        return runner, history, solves["lowering"]
+
+    new, h_new, n_new = run(True)
+    old, h_old, n_old = run(False)
+    assert [r.bond for r in new.removals] == [r.bond for r in old.removals]
+    ratios = np.array([r.stretch_ratio for r in new.removals])
+    assert np.all(ratios > 1.0) and np.all(ratios <= 1.0 + TOL)
+    peak_new = max(abs(h.reaction) for h in h_new)
+    peak_old = max(abs(h.reaction) for h in h_old)
+    assert peak_new == pytest.approx(peak_old, rel=1e-9)
+    assert n_new * 3 < n_old, (n_new, n_old)
+    assert sum(h.newton_iterations for h in h_new) < 0.8 * sum(h.newton_iterations for h in h_old)
