@@ -55,9 +55,7 @@ def _worker(spacing: float, steps: int, out: str) -> None:
     SerialSystem.assemble = timed_assemble  # type: ignore[method-assign]
 
     t0 = time.perf_counter()
-    case = load_case(
-        CASE, {"particles.spacing": spacing, "loading.steps": steps}
-    )
+    case = load_case(CASE, {"particles.spacing": spacing, "loading.steps": steps})
     setup = build_setup(case)
     runner = setup.make_runner()
     build = time.perf_counter() - t0
