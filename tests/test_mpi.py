@@ -124,7 +124,10 @@ def runs(tmp_path_factory):
 def test_distributed_history_matches_serial(runs, method):
     assert_same_history(runs["serial"], runs[method])
     a = read_csv_columns(runs["serial"] / "removals.csv")
-    assert a["bond"].size == 113  # the exact brittle rule (docs/model.md section 7); 110 before
+    # the exact brittle rule (docs/model.md section 7): 112 with the event predicted on the
+    # tangent, 113 with the load scaled by 1/q (the same rule, the cascade found in another
+    # order of trial loads), 110 before the rule
+    assert a["bond"].size == 112
 
 
 def owners(outdir: Path) -> np.ndarray:
