@@ -14,7 +14,9 @@ adds holes, notches and the body's boundary (:mod:`pldem.boundary`).  The
 search uses ``scipy.spatial.cKDTree``; no O(n^2) loop.
 
 The pair list is fixed for a whole run (quasi-static, small displacements):
-it is the sparsity pattern of the tangent.  Broken bonds flip ``bonded`` to
+it is the sparsity pattern of the tangent; only the contact search of
+:mod:`pldem.contact_search` (``[contact] search = true``) appends new
+contact-only pairs during a run.  Broken bonds flip ``bonded`` to
 false in the *state*, never in this reference table.
 """
 
@@ -49,6 +51,8 @@ class CutCause(IntEnum):
     """It leaves the body through its outline or mesh surface (or crosses a zero-width slit)."""
     RIGID = 5
     """It joins the body to a rigid platen's wall particle (:mod:`pldem.rigid`): contact only."""
+    CONTACT = 6
+    """Found during the run by the contact search for new neighbours (:mod:`pldem.contact_search`)."""
 
 
 @dataclass(frozen=True)

@@ -62,6 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_blocks, pair_response
+from .contact_search import NeighbourList
 from .fracture import bonds_to_break, find_fragments
 from .loading import loaded_set
 from .model import Model
@@ -228,6 +229,8 @@ class DynamicsResult:
     dt: float
     records: list[DynamicRecord] = field(default_factory=list)
     damped: float = 0.0
+    model: Model | None = None
+    """The model the run ended with: the one passed, or it grown by the contact search."""
 
 
 def _load_path(load: float | Callable[[float], float], lam0: float) -> Callable[[float], float]:
@@ -249,6 +252,7 @@ def integrate(
     callback: Callable[[DynamicRecord], None] | None = None,
     damped: float = 0.0,
     removed: list[tuple[int, int, float, float]] | None = None,
+    search: NeighbourList | None = None,
 ) -> DynamicsResult:
     """Integrate the equations of motion with velocity Verlet.
 
@@ -275,6 +279,10 @@ def integrate(
         Energy taken by damping before ``state`` (N mm), when continuing a run.
     removed : list, optional
         Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed.
+    search : NeighbourList, optional
+        The contact search for new neighbours (:mod:`pldem.contact_search`): checked
+        after every drift, built when a particle has moved half its margin; the grown
+        model is ``DynamicsResult.model`` and the state's pair arrays grow with it.
 
     The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
     the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
@@ -310,7 +318,21 @@ def integrate(
         f_ext = model.external_force(lam)
         return np.zeros(model.n_dofs) if f_ext is None else f_ext
 
+    def grow(model: Model) -> Model:
+        """Build the neighbour list if due; the state's pair arrays follow the table."""
+        if search is None or not search.due(new.u):
+            return model
+        m_old = model.pairs.count
+        model = search.build(model, new.u)
+        added = model.pairs.count - m_old
+        if added:
+            new.intact = np.concatenate([new.intact, np.zeros(added, dtype=bool)])
+            if new.max_elongation is not None:
+                new.max_elongation = np.concatenate([new.max_elongation, np.zeros(added)])
+        return model
+
     p_ext = external(new.load_factor)
+    model = grow(model)
     resp = pair_response(model, new.u, new.intact)
     f = internal_force(model, resp)
     c = opts.viscous_damping
@@ -363,6 +385,7 @@ def integrate(
         v[lay.prescribed] = (u[lay.prescribed] - u_c_old) / dt
         new.load_factor = lam
         p_ext = external(lam)
+        model = grow(model)
         resp = pair_response(model, new.u, new.intact)
         if opts.break_bonds:
             idx = bonds_to_break(resp.s, model.constants.s_break, new.intact, "all")
@@ -398,7 +421,9 @@ def integrate(
             broken_since = 0
     new.response = resp
     new.internal_force = f
-    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records, float(damped))
+    return DynamicsResult(
+        new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), model
+    )
 
 
 # -- dynamic relaxation -----------------------------------------------------------------

@@ -22,11 +22,13 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_response
+from .contact_search import NeighbourList, SearchOptions, extend_state, penetrating
 from .equilibrium import (
     EquilibriumBackend,
     NewtonOptions,
@@ -36,15 +38,20 @@ from .equilibrium import (
 )
 from .fracture import bonds_to_break, find_fragments, spent_bonds, update_damage
 from .linear_solvers import LinearSolver
+from .linear_system import SerialSystem
 from .loads import LoadControl
 from .model import Model
 from .options import Options, option
-from .share import Comm
+from .share import Comm, serial_share
 from .specs import TOLERANCE, Boolean, Integer, Number, String
 from .state import State, initial_state
 
 Array = NDArray[np.float64]
 log = logging.getLogger("pldem.loading")
+
+
+MAX_CONTACT_REDOS = 10
+"""Re-solves of one load step for new contacts before the run stops (docs/model.md)."""
 
 
 @dataclass(frozen=True)
@@ -241,6 +248,11 @@ class LoadHistoryRunner:
         The processes of a distributed run (:func:`pldem.parallel.world`); default serial.
     partition : str
         Partition method of a distributed run (see :mod:`pldem.parallel.partition`).
+    contact : SearchOptions, optional
+        The contact search for new neighbours (:mod:`pldem.contact_search`, serial
+        only): built at the start and after every load step that moved a particle
+        more than half the list's margin; a step during which new pairs came into
+        contact is solved again with them (docs/model.md, "Contact search").
     """
 
     def __init__(
@@ -258,6 +270,7 @@ class LoadHistoryRunner:
         control: PathControl | None = None,
         comm: Comm | None = None,
         partition: str = "auto",
+        contact: SearchOptions | None = None,
     ) -> None:
         self.targets = np.asarray(load_factors, dtype=float)
         self.equilibrium = equilibrium or make_equilibrium(
@@ -297,6 +310,14 @@ class LoadHistoryRunner:
         """(load factor, reason) where force control gave way to :class:`LoadControl`."""
         # converged (load factor, u) since the last bond removal, for the extrapolated guess
         self._path: list[tuple[float, Array]] = [(self.state.load_factor, self.state.u.copy())]
+        self.search: NeighbourList | None = None
+        if contact is not None:
+            if self.share.distributed:
+                raise ValueError("the contact search (contact.search) is serial only")
+            if self.fracture.enabled and self.stepping.mode == "path":
+                raise ValueError("the contact search (contact.search) needs stepping.mode "
+                                 "'fixed' or 'event', not 'path'")
+            self.search = NeighbourList(contact, model.pairs.count)
         dim = model.dim
         # local DOFs [k, dim] of the owned particles of every constraint set (for reactions)
         self._set_dofs = {
@@ -472,11 +493,16 @@ class LoadHistoryRunner:
         snap = dict(self.equilibrium.snapshot())
         snap["path_load_factor"] = np.array([lf for lf, _ in self._path], dtype=float)
         snap["path_u"] = np.array([self.share.global_u(u) for _, u in self._path], dtype=float)
+        if self.search is not None:
+            snap.update(self.search.snapshot(self.model))
         return snap
 
     def restore(self, snapshot: dict[str, Array]) -> None:
         """Continue from :meth:`snapshot` (taken when ``self.state`` was current)."""
-        self.equilibrium.restore({k: v for k, v in snapshot.items() if not k.startswith("path_")})
+        if self.search is not None and "contact_pairs" in snapshot:
+            self._adopt(self.search.restore(self.reference, snapshot))
+        solver = {k: v for k, v in snapshot.items() if not k.startswith(("path_", "contact_"))}
+        self.equilibrium.restore(solver)
         if "path_load_factor" in snapshot:
             lf, us = snapshot["path_load_factor"], snapshot["path_u"]
             self._path = [
@@ -812,6 +838,8 @@ class LoadHistoryRunner:
         ``stepping.max_cutbacks`` times per target; then the run stops with
         ``stopped_reason`` set and keeps the last converged state.
         """
+        if self.search is not None and self.search.build_u is None:
+            self._adopt(self.search.build(self.model, self.state.u))
         self._forces(self.state)
         while True:
             if self.fracture.enabled and self.stepping.mode == "path":
@@ -881,7 +909,7 @@ class LoadHistoryRunner:
             if target <= self.progress(self.state) + 1e-15:
                 continue
             increment = target - self.progress(self.state)
-            cutbacks = 0
+            cutbacks = redos = 0
             while self.progress(self.state) < target - 1e-15:
                 goal = min(target, self.progress(self.state) + increment)
                 diag = StepDiagnostics()
@@ -924,9 +952,67 @@ class LoadHistoryRunner:
                         return
                     increment *= 0.5
                     continue
+                if self.search is not None:
+                    new, redo = self._search_step(new)
+                    if redo:
+                        self.removals = [r for r in self.removals if r.step != new.step]
+                        redos += 1
+                        if redos > MAX_CONTACT_REDOS:
+                            self.stopped_reason = (
+                                f"at {goal:.6g}: new contacts after {redos - 1} re-solves "
+                                "(lower the load step or raise contact.skin)"
+                            )
+                            return
+                        continue
+                    redos = 0
                 self.state = new
                 self._extend_path(new, broken)
                 yield self.record(new, iterations, rounds, broken, cutbacks, diag), new
+
+    # -- the contact search -------------------------------------------------------
+    def _adopt(self, model: Model) -> None:
+        """Run on ``model`` (the grown table) from now on: a new pattern, no kept factor.
+
+        The state's pair arrays are extended; the solver's tangent pattern is
+        rebuilt from the new table and its kept factor forgotten (refactorised at
+        the next solve), since both are tied to the pairs.
+        """
+        added = model.pairs.count - self.model.pairs.count
+        if added == 0 and model is self.model:
+            return
+        share = serial_share(model)
+        self.share, self.model, self.reference = share, model, model
+        eq: Any = self.equilibrium
+        if hasattr(eq, "system") and isinstance(eq.system, SerialSystem):
+            eq.system = SerialSystem(model, eq.system.linear_solver)
+            eq.system.restore({})
+        for name in ("share", "model"):
+            if hasattr(eq, name):
+                setattr(eq, name, share if name == "share" else model)
+        if added:
+            self.state = extend_state(self.state, added)
+
+    def _search_step(self, new: State) -> tuple[State, bool]:
+        """Build the list after the step ``self.state -> new`` if it is due.
+
+        The build is at the step's start with the margin ``skin + 2 d`` (``d`` the
+        step's largest displacement), so that every pair that could have come
+        within contact during the step is listed.  Returns ``new`` (extended to
+        the grown table) and whether the step must be solved again: some new
+        pair overlaps at ``new``.
+        """
+        assert self.search is not None
+        if not self.search.due(new.u):
+            return new, False
+        step = new.u - self.state.u
+        d = float(np.sqrt(np.max(np.einsum("nd,nd->n", step, step)))) if step.size else 0.0
+        first = self.model.pairs.count
+        self._adopt(self.search.build(self.model, self.state.u, self.search.options.skin + 2 * d))
+        added = self.model.pairs.count - first
+        if added == 0:
+            return new, False
+        new = extend_state(new, added)
+        return new, penetrating(self.model, new.u, first) > 0
 
     def _cut_back(
         self,

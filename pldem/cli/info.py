@@ -125,8 +125,8 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     for cause, count in pairs.contact_only_by_cause().items():
         if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline or g.bodies) and count == 0:
             continue  # a rectangle/box has no boundary that could cut a bond
-        if cause is CutCause.RIGID and count == 0:
-            continue  # no platen
+        if cause in (CutCause.RIGID, CutCause.CONTACT) and count == 0:
+            continue  # no platen; the contact search adds its pairs during the run only
         what = (
             boundary
             if cause is CutCause.BOUNDARY

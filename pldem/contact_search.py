@@ -1,0 +1,250 @@
+"""Contact search for new neighbours: a skin neighbour list that grows the pair table.
+
+Contract
+--------
+The pair table of :func:`pldem.bonds.find_pairs` holds the pairs within the
+horizon in the reference state.  Pieces that move into *new* neighbours would
+pass through each other; :class:`NeighbourList` finds those neighbours as the
+geometry changes and appends them to the table as contact-only pairs
+(``bonded = False``, ``cut_by = CutCause.CONTACT``) with the granular law of
+Eqs. 9-10 (docs/model.md, "Contact search for new neighbours").
+
+* A *build* at displacements ``u`` [n, dim] (mm) finds, with
+  ``scipy.spatial.cKDTree`` on the current positions ``x = X + u``, every pair
+  ``i < j`` with ``|x_j - x_i| <= r_i + r_j + margin`` (``margin`` = the skin,
+  mm); those not yet in the table are appended (:func:`extend_model`, in
+  ``(i, j)`` order).  The table only grows: existing pair indices, bond states
+  and removals keep their meaning.
+* A build is *due* when some particle has moved more than ``margin / 2`` since
+  the last build (:meth:`NeighbourList.due`): until then no pair that is not in
+  the table can have come within contact (each end moved less than half the
+  margin), so one ``max |u - u_build|`` per step is the whole cost of a step
+  without a build.
+* A new pair gets the constants a broken nearest bond of the same two
+  particles gets from :func:`pldem.model.build_model`: contact at
+  ``r_c = min(r_i + r_j, L)`` with ``L = |X_j - X_i|`` its reference distance
+  (so ``r_i + r_j`` for every pair beyond the horizon), the case's ``K0`` at
+  first contact, ``s_c = r_c eps_c / (s_d/R - 1)`` and the exponent ``n_c``.
+
+Serial only: the distributed runs refuse the search (one line, exit 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from .bonds import CutCause, PairTable
+from .model import Model, PairConstants, build_model
+from .state import State
+
+Array = NDArray[np.float64]
+IndexArray = NDArray[np.int64]
+
+
+def near_pairs(positions: Array, radii: Array, margin: float) -> IndexArray:
+    """Every pair ``(i, j)``, ``i < j``, with ``|x_j - x_i| <= r_i + r_j + margin``.
+
+    Parameters
+    ----------
+    positions : ndarray, shape [n, dim]
+        Current positions (mm).
+    radii : ndarray, shape [n]
+        Particle radii (mm).
+    margin : float
+        Distance beyond touching (mm), >= 0.
+
+    Returns
+    -------
+    ndarray of int, shape [k, 2]
+        The pairs in lexicographic order (independent of the tree).
+    """
+    tree = cKDTree(positions)
+    cut = 2.0 * float(radii.max()) + margin
+    pairs = tree.query_pairs(cut, output_type="ndarray").astype(np.int64)
+    if pairs.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs.sort(axis=1)
+    i, j = pairs[:, 0], pairs[:, 1]
+    d = positions[j] - positions[i]
+    dist = np.sqrt(np.einsum("kd,kd->k", d, d))
+    keep = dist <= radii[i] + radii[j] + margin
+    pairs = pairs[keep]
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+
+
+def new_pairs(table: PairTable, candidates: IndexArray, n: int) -> IndexArray:
+    """The rows of ``candidates`` [k, 2] (``i < j``) that are not in ``table``; [k', 2]."""
+    if candidates.shape[0] == 0:
+        return candidates
+    known = np.sort(table.i * n + table.j)
+    keys = candidates[:, 0] * n + candidates[:, 1]
+    pos = np.searchsorted(known, keys)
+    found = np.zeros(keys.shape, dtype=bool)
+    inside = pos < known.size
+    found[inside] = known[pos[inside]] == keys[inside]
+    return candidates[~found]
+
+
+def extend_model(model: Model, added: IndexArray) -> Model:
+    """``model`` with the pairs ``added`` [k, 2] appended as contact-only pairs.
+
+    Their constants are exactly those :func:`pldem.model.build_model` gives the
+    same pairs (computed by it on the added pairs alone, elementwise), so a
+    model extended in two stages equals one extended once.  With the many-body
+    term, each particle's energy share ``1 / (pairs of i)`` counts the new
+    pairs (they carry no bond, so ``W_i`` and the term's stiffness are unchanged).
+    """
+    if added.shape[0] == 0:
+        return model
+    p = model.pairs
+    i, j = added[:, 0].astype(np.int64), added[:, 1].astype(np.int64)
+    x = model.particles.positions
+    length = np.linalg.norm(x[j] - x[i], axis=1)
+    bonded = np.zeros(i.size, dtype=bool)
+    cut = np.full(i.size, CutCause.CONTACT, dtype=np.int8)
+    extra = PairTable(i, j, length, bonded, cut)
+    part = build_model(model.particles, extra, model.law, model.constraints, model.contact)
+    c, e = model.constants, part.constants
+    constants = PairConstants(
+        **{f: np.concatenate([getattr(c, f), getattr(e, f)]) for f in c.__dataclass_fields__}
+    )
+    pairs = PairTable(
+        np.concatenate([p.i, i]),
+        np.concatenate([p.j, j]),
+        np.concatenate([p.length, length]),
+        np.concatenate([p.bonded, bonded]),
+        np.concatenate([p.cut_by, cut]),
+    )
+    volumetric = model.volumetric
+    if volumetric is not None:
+        n = model.particles.count
+        count = np.bincount(pairs.i, minlength=n) + np.bincount(pairs.j, minlength=n)
+        share = np.where(count > 0, 1.0 / np.maximum(count, 1), 0.0).astype(float)
+        volumetric = replace(volumetric, share=share)
+    return replace(model, pairs=pairs, constants=constants, volumetric=volumetric)
+
+
+def extend_state(state: State, added: int) -> State:
+    """``state`` with ``added`` contact-only pairs appended (``intact`` False, no history).
+
+    The caches (response, internal force) are dropped: they have the old pair count.
+    """
+    st = state.copy()
+    st.intact = np.concatenate([st.intact, np.zeros(added, dtype=bool)])
+    if st.max_elongation is not None:
+        st.max_elongation = np.concatenate([st.max_elongation, np.zeros(added)])
+    st.response = None
+    st.internal_force = None
+    return st
+
+
+@dataclass(frozen=True)
+class SearchOptions:
+    """``[contact]``: the search for new neighbours.
+
+    Parameters
+    ----------
+    skin : float
+        The list's margin beyond touching (mm): pairs within ``r_i + r_j + skin``
+        are listed; a build is due once a particle has moved ``skin / 2``.
+    """
+
+    skin: float
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.skin) and self.skin > 0):
+            raise ValueError(f"contact skin must be > 0 (mm), got {self.skin!r}")
+
+
+class NeighbourList:
+    """The skin neighbour list of one run: when to build, and the pairs it added.
+
+    Parameters
+    ----------
+    options : SearchOptions
+    base_pairs : int
+        Pairs of the table before any search (the case's own).
+
+    Attributes
+    ----------
+    builds : int
+        Builds so far (the first, at the start state, included).
+    build_u : ndarray, shape [n, dim], or None
+        Displacements (mm) of the last build.
+    margin : float
+        Margin (mm) of the last build: ``skin``, or more after a load step that
+        moved particles farther than the skin allowed (:meth:`build`).
+    """
+
+    def __init__(self, options: SearchOptions, base_pairs: int) -> None:
+        self.options = options
+        self.base_pairs = int(base_pairs)
+        self.builds = 0
+        self.build_u: Array | None = None
+        self.margin = float(options.skin)
+
+    def moved(self, u: Array) -> float:
+        """Largest particle displacement since the last build (mm); inf before the first."""
+        if self.build_u is None:
+            return float("inf")
+        d = u - self.build_u
+        return float(np.sqrt(np.max(np.einsum("nd,nd->n", d, d)))) if d.size else 0.0
+
+    def due(self, u: Array) -> bool:
+        """Whether some particle moved more than half the margin since the last build."""
+        return self.moved(u) > 0.5 * self.margin
+
+    def build(self, model: Model, u: Array, margin: float | None = None) -> Model:
+        """Build the list at ``u`` [n, dim] (mm); return ``model`` with its new pairs appended.
+
+        ``margin`` (mm, at least the skin) widens the list for one build: the
+        implicit run passes ``skin + 2 d`` when a load step moved particles up to
+        ``d`` beyond what the last list covered.
+        """
+        m = self.options.skin if margin is None else max(float(margin), self.options.skin)
+        x = model.particles.positions + u
+        cand = near_pairs(x, model.particles.radii, m)
+        added = new_pairs(model.pairs, cand, model.particles.count)
+        self.builds += 1
+        self.build_u = np.array(u, dtype=float)
+        self.margin = m
+        return extend_model(model, added)
+
+    def added_pairs(self, model: Model) -> IndexArray:
+        """The pairs the searches appended to ``model`` [k, 2] (what a checkpoint keeps)."""
+        return np.stack([model.pairs.i[self.base_pairs :], model.pairs.j[self.base_pairs :]], 1)
+
+    def snapshot(self, model: Model) -> dict[str, Array]:
+        """Arrays from which :meth:`restore` rebuilds the list and the grown table, bit for bit."""
+        return {
+            "contact_pairs": self.added_pairs(model).astype(np.int64),
+            "contact_build_u": np.zeros((0,)) if self.build_u is None else self.build_u.copy(),
+            "contact_builds": np.array(self.builds, dtype=np.int64),
+            "contact_margin": np.array(self.margin),
+        }
+
+    def restore(self, model: Model, snapshot: dict[str, Array]) -> Model:
+        """Take up :meth:`snapshot`; return the base ``model`` with the saved pairs appended."""
+        if "contact_pairs" not in snapshot:
+            return model
+        added = np.asarray(snapshot["contact_pairs"], dtype=np.int64).reshape(-1, 2)
+        bu = np.asarray(snapshot["contact_build_u"], dtype=float)
+        self.build_u = bu.copy() if bu.size else None
+        self.builds = int(snapshot["contact_builds"])
+        self.margin = float(snapshot["contact_margin"])
+        return extend_model(model, added)
+
+
+def penetrating(model: Model, u: Array, first: int) -> int:
+    """Number of pairs from index ``first`` on whose surfaces overlap at ``u`` (gap < 0)."""
+    from .assembly import pair_geometry
+
+    if first >= model.pairs.count:
+        return 0
+    k = np.arange(first, model.pairs.count)
+    _, e, _ = pair_geometry(model, u, k)
+    return int(np.count_nonzero(e + model.constants.contact_gap[k] < 0.0))
