@@ -67,6 +67,7 @@ from .case_schema import (
     validate,
 )
 from .constraints import DirichletSet
+from .contact_search import ContactOptions, SearchOptions
 from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, plan_run
 from .equilibrium import NewtonOptions, OpeningControl
 from .files import MAX_CASE_BYTES, UnusableFileError, check_regular, read_text
@@ -427,6 +428,8 @@ class Setup:
     dynamics : DynamicRun or None
         An explicit run (``[dynamics]``): then ``load_factors`` holds the step numbers of
         its records and ``output.every`` counts steps.
+    contact : SearchOptions or None
+        The contact search for new neighbours (``[contact] search = true``), skin in mm.
     notes : tuple of str
         Warnings about the case that do not stop it (``pldem run``/``info`` print them
         as ``pldem: warning:`` lines): a pre-crack through particle centres.
@@ -446,6 +449,7 @@ class Setup:
     bounds: tuple[tuple[float, ...], tuple[float, ...]] = ((), ())
     dynamics: DynamicRun | None = None
     notes: tuple[str, ...] = ()
+    contact: SearchOptions | None = None
 
     def make_runner(self, load_factors: Array | None = None, **overrides) -> LoadHistoryRunner:
         """The :class:`~pldem.loading.LoadHistoryRunner` of this setup.
@@ -467,6 +471,7 @@ class Setup:
                 state=overrides.get("state"),
                 removals=overrides.get("removals"),
                 loaded=self.loaded_set,
+                contact=self.contact,
             )
         kwargs: dict[str, Any] = dict(
             linear_solver=self.linear_solver,
@@ -475,6 +480,7 @@ class Setup:
             stepping=self.stepping,
             control=self.control,
             loaded=self.loaded_set,
+            contact=self.contact,
         )
         kwargs.update(overrides)
         targets = self.load_factors if load_factors is None else load_factors
@@ -1598,6 +1604,13 @@ def _build_setup(case: Case) -> Setup:
         bounds=_body_bounds(g, mesh),
         dynamics=dynamics,
         notes=crack_notes(case, particles),
+        contact=(
+            ContactOptions.from_data(case.data["contact"], "contact").search_options(
+                particles.spacing
+            )
+            if "contact" in case.data
+            else None
+        ),
     )
 
 

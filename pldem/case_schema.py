@@ -41,6 +41,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from .contact_search import ContactOptions
 from .dynamic_run import DynamicRunOptions
 from .equilibrium import NewtonOptions
 from .geometry import polygon_plane
@@ -1507,6 +1508,13 @@ SCHEMA = Table(
             "",
             "run explicitly in time instead of quasi-statically (docs/model.md, section 13)",
             default_text="absent (quasi-static run)",
+        ),
+        "contact": Key(
+            ContactOptions.table(),
+            ABSENT,
+            "",
+            "contact search for new neighbours (docs/model.md, section 15)",
+            default_text="absent (pairs of the reference horizon only)",
         ),
     },
     rule=_top_rule,

@@ -417,8 +417,12 @@ def load_latest_checkpoint(path: str | os.PathLike) -> tuple[Checkpoint, str]:
 def check_matches(
     ck: Checkpoint, model: Model, load_factors: NDArray[np.float64], options: str = ""
 ) -> None:
-    """Raise :class:`CheckpointError` unless ``ck`` belongs to ``model`` and ``load_factors``."""
+    """Raise :class:`CheckpointError` unless ``ck`` belongs to ``model`` and ``load_factors``.
+
+    Pairs the contact search appended (``solver["contact_pairs"]``) count with the model's.
+    """
     n, m = model.particles.count, model.pairs.count
+    m += int(np.asarray(ck.solver.get("contact_pairs", np.zeros((0, 2)))).size // 2)
     if ck.state.u.shape != (n, model.dim) or ck.state.intact.shape != (m,):
         raise CheckpointError(
             f"checkpoint has {ck.state.u.shape[0]} particles and {ck.state.intact.size} pairs, "

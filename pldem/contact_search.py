@@ -39,6 +39,8 @@ from scipy.spatial import cKDTree
 
 from .bonds import CutCause, PairTable
 from .model import Model, PairConstants, build_model
+from .options import Options, option
+from .specs import Boolean, Number
 from .state import State
 
 Array = NDArray[np.float64]
@@ -140,6 +142,31 @@ def extend_state(state: State, added: int) -> State:
     st.response = None
     st.internal_force = None
     return st
+
+
+@dataclass(frozen=True)
+class ContactOptions(Options):
+    """``[contact]``: the search for new neighbours (docs/model.md, "Contact search")."""
+
+    search: bool = option(
+        False,
+        Boolean(),
+        "",
+        "search for new neighbours during the run (serial only): pieces that move into "
+        "particles beyond their reference horizon touch them through the granular law "
+        "(Eqs. 9-10) instead of passing through",
+    )
+    skin: float = option(
+        0.5,
+        Number(0.0, open_low=True),
+        "spacings",
+        "margin of the neighbour list beyond touching; the list is rebuilt once a particle "
+        "has moved half of it",
+    )
+
+    def search_options(self, spacing: float) -> SearchOptions | None:
+        """The :class:`SearchOptions` on a lattice of ``spacing`` (mm); None when off."""
+        return SearchOptions(self.skin * spacing) if self.search else None
 
 
 @dataclass(frozen=True)

@@ -18,7 +18,8 @@ checkpoint's solver snapshot, so ``--resume`` continues bit for bit.  The time s
 is fixed for the run (set from the undeformed stiffness), and so are the record
 steps: a resumed run takes exactly the steps of the uninterrupted one.
 
-Serial only (a distributed explicit run is not implemented).
+Serial only (a distributed explicit run is not implemented).  With ``[contact] search
+= true`` the neighbour list is checked after every step (:mod:`pldem.contact_search`).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from .contact_search import SearchOptions
 from .dynamics import DynamicsOptions, dof_masses, integrate, stable_time_step
 from .loading import FractureOptions, LoadHistoryRunner, Removal, StepDiagnostics, StepRecord
 from .model import Model
@@ -246,6 +248,8 @@ class DynamicRunner(LoadHistoryRunner):
         Start state and removals before it (a checkpoint's).
     loaded : str, optional
         The loaded constraint set.
+    contact : SearchOptions, optional
+        The contact search for new neighbours, checked after every step.
     """
 
     def __init__(
@@ -257,6 +261,7 @@ class DynamicRunner(LoadHistoryRunner):
         state: State | None = None,
         removals: list[Removal] | None = None,
         loaded: str | None = None,
+        contact: SearchOptions | None = None,
     ) -> None:
         steps = run.record_steps if record_steps is None else record_steps
         super().__init__(
@@ -267,6 +272,7 @@ class DynamicRunner(LoadHistoryRunner):
             removals=removals,
             equilibrium=ExplicitSolver(model),  # type: ignore[arg-type]
             loaded=loaded,
+            contact=contact,
         )
         self.plan = run
         self.masses = dof_masses(model, run.options.density)
@@ -283,14 +289,22 @@ class DynamicRunner(LoadHistoryRunner):
         return state.step * self.plan.dt
 
     def snapshot(self) -> dict[str, Array]:
-        """Velocity and damped energy of the current state (the checkpoint's solver arrays)."""
-        return {
+        """Velocity and damped energy of the current state (the checkpoint's solver arrays).
+
+        With the contact search, also its list and the pairs it added.
+        """
+        snap = {
             "dynamics_velocity": self.velocity.copy(),
             "dynamics_damped": np.array(self.damped),
         }
+        if self.search is not None:
+            snap.update(self.search.snapshot(self.model))
+        return snap
 
     def restore(self, snapshot: dict[str, Array]) -> None:
         """Continue from :meth:`snapshot`."""
+        if self.search is not None and "contact_pairs" in snapshot:
+            self._adopt(self.search.restore(self.reference, snapshot))
         if "dynamics_velocity" in snapshot:
             v = np.asarray(snapshot["dynamics_velocity"], dtype=float)
             if v.shape != self.velocity.shape:
@@ -340,8 +354,9 @@ class DynamicRunner(LoadHistoryRunner):
             local_damping=o.local_damping,
             break_bonds=self.fracture.enabled,
         )
+        if self.search is not None and self.search.build_u is None:
+            self._adopt(self.search.build(self.model, self.state.u))
         self._forces(self.state)
-        pairs = self.model.pairs
         log.info(
             "explicit dynamics: time step %.6g s, %d steps to %.6g s, a record every %d steps; "
             "density %.6g t/mm^3, viscous damping %.6g 1/s, local damping %.6g; "
@@ -372,7 +387,10 @@ class DynamicRunner(LoadHistoryRunner):
                 velocity=self.velocity,
                 damped=self.damped,
                 removed=removed,
+                search=self.search,
             )
+            if res.model is not None and res.model is not self.model:
+                self._adopt(res.model)
             new = res.state
             if not (np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity))):
                 self.stopped_reason = (
@@ -380,6 +398,7 @@ class DynamicRunner(LoadHistoryRunner):
                     f"(time step {run.dt:.3g} s): reduce dynamics.time_step or dynamics.safety"
                 )
                 return
+            pairs = self.model.pairs
             self.removals.extend(
                 Removal(step, bond, int(pairs.i[bond]), int(pairs.j[bond]), lf, q)
                 for step, bond, lf, q in removed

@@ -989,8 +989,9 @@ class LoadHistoryRunner:
         for name in ("share", "model"):
             if hasattr(eq, name):
                 setattr(eq, name, share if name == "share" else model)
-        if added:
-            self.state = extend_state(self.state, added)
+        short = model.pairs.count - self.state.intact.size  # a resumed state has them already
+        if short > 0:
+            self.state = extend_state(self.state, short)
 
     def _search_step(self, new: State) -> tuple[State, bool]:
         """Build the list after the step ``self.state -> new`` if it is due.

@@ -52,6 +52,7 @@ from .crack import crack_columns
 from .equilibrium import NewtonReport, make_equilibrium
 from .files import UnusableFileError, read_text
 from .loading import LoadHistoryRunner, StepRecord
+from .model import Model
 from .outdir import (
     MANIFEST_NAME,
     DirectoryInUseError,
@@ -317,6 +318,8 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
 def _serial_only(setup: Setup, distributed: bool) -> None:
     if distributed and setup.dynamics is not None:
         raise RunError("a [dynamics] run is serial only for now; run it without mpirun")
+    if distributed and setup.contact is not None:
+        raise RunError("contact.search = true is serial only for now; run it without mpirun")
 
 
 def _key_list(keys: Sequence[str] | None) -> str:
@@ -515,7 +518,6 @@ class RunSession:
     ) -> None:
         self.job = job
         self.setup = job.setup
-        self.model = job.setup.model
         self.targets = np.asarray(job.setup.load_factors, dtype=float)
         self.out = job.outdir
         self.comm = comm
@@ -546,6 +548,12 @@ class RunSession:
         )
         self.t0 = time.perf_counter()
         self._step_started = self.t0
+
+    @property
+    def model(self) -> Model:
+        """The whole model: the case's, or the runner's once the contact search grew its table."""
+        runner = getattr(self, "runner", None)
+        return self.setup.model if runner is None else runner.reference
 
     # -- bookkeeping ----------------------------------------------------------
     def next_target(self, load_factor: float) -> int:

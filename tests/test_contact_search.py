@@ -1,0 +1,268 @@
+"""Contact search for new neighbours (pldem.contact_search): pieces touch instead of passing.
+
+Two 4 x 4 blocks (spacing 1 mm, radii 0.5 mm) start with their facing columns
+3 mm apart, farther than the 2.5 mm horizon, so the reference pair table has no
+pair between them.
+"""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from pldem import DirichletSet, build_model, initial_state
+from pldem.bonds import CutCause, find_pairs
+from pldem.contact_search import NeighbourList, SearchOptions, extend_model, near_pairs
+from pldem.dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions
+from pldem.dynamics import DynamicsOptions, integrate
+from pldem.loading import LoadHistoryRunner
+from pldem.pair_laws import LennardJonesLaw, contact_force
+from pldem.particles import Particles
+
+LAW = LennardJonesLaw(3e4, 2.0, 1e-3)
+K = 4  # particles per block side
+RHO = 2.4e-9
+
+
+def two_blocks(facing: float = 3.0) -> Particles:
+    g = np.arange(K, dtype=float)
+    X, Y = np.meshgrid(g, g, indexing="ij")
+    a = np.c_[X.ravel(), Y.ravel()]
+    x = np.vstack([a, a + [K - 1 + facing, 0.0]])
+    n = len(x)
+    return Particles(x, np.full(n, 0.5), np.ones(n), "square", 1.0, 1.0)
+
+
+def pushed_blocks(push: float):
+    """The left block's left column moved by ``push`` (mm) at load factor 1, the right's fixed."""
+    p = two_blocks()
+    xs = p.positions[:, 0]
+    sets = [
+        DirichletSet("push", np.flatnonzero(xs == 0.0), (0, 1), (push, 0.0)),
+        DirichletSet("fix", np.flatnonzero(xs == xs.max()), (0, 1), (0.0, 0.0)),
+    ]
+    return build_model(p, find_pairs(p, 5.0), LAW, sets)
+
+
+def centres(model, u):
+    x = model.particles.positions + u
+    n = model.particles.count
+    return x[: n // 2, 0].mean(), x[n // 2 :, 0].mean()
+
+
+def contact_reaction(model, u, first):
+    """x-force on the right block of the added pairs from Eqs. 9-10 computed directly."""
+    x = model.particles.positions + u
+    k = np.arange(first, model.pairs.count)
+    d = x[model.pairs.j[k]] - x[model.pairs.i[k]]
+    r = np.linalg.norm(d, axis=1)
+    touch = model.particles.radii[model.pairs.i[k]] + model.particles.radii[model.pairs.j[k]]
+    c = model.constants
+    s_c = touch * LAW.critical_strain / (((2 * 2 + 1) / (2 + 1)) ** 0.5 - 1.0)  # Eq. 13 ratio
+    assert np.allclose(c.contact_s[k], s_c, rtol=1e-14)
+    F = contact_force(s_c + (r - touch), s_c, c.contact_c[k], LAW.contact_exponent)
+    F = np.where(r < touch, F, 0.0)
+    return float(np.sum(F * d[:, 0] / r)), int(np.count_nonzero(r < touch))
+
+
+def test_the_blocks_start_beyond_the_horizon():
+    model = pushed_blocks(1.0)
+    n = model.particles.count
+    assert not np.any((model.pairs.i < n // 2) & (model.pairs.j >= n // 2))
+
+
+def test_near_pairs_and_every_build_equal_a_brute_force_search():
+    rng = np.random.default_rng(3)
+    n = 300
+    X = rng.uniform(0.0, 12.0, (n, 2))
+    radii = rng.uniform(0.2, 0.5, n)
+    p = Particles(X, radii, np.ones(n), "custom", 0.7, 1.0)
+    model = build_model(p, find_pairs(p, 2.0), LAW, [])
+    search = NeighbourList(SearchOptions(0.3), model.pairs.count)
+    u = np.zeros((n, 2))
+    velocity = rng.normal(0.0, 0.02, (n, 2))
+    for step in range(60):
+        if search.due(u):
+            model = search.build(model, u)
+            x = X + u
+            dist = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+            ii, jj = np.nonzero(np.triu(dist <= radii[:, None] + radii[None, :] + 0.3, 1))
+            assert np.array_equal(near_pairs(x, radii, 0.3), np.c_[ii, jj])
+        # the list guarantee: every pair that touches now is in the table
+        x = X + u
+        dist = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2)
+        ii, jj = np.nonzero(np.triu(dist < radii[:, None] + radii[None, :], 1))
+        keys = set(zip(model.pairs.i.tolist(), model.pairs.j.tolist()))
+        assert set(zip(ii.tolist(), jj.tolist())) <= keys
+        u = u + velocity
+    assert 1 < search.builds < 60  # the skin spares builds
+    added = model.pairs.cut_by[search.base_pairs :]
+    assert added.size and np.all(added == CutCause.CONTACT)
+    assert not np.any(model.pairs.bonded[search.base_pairs :])
+
+
+def test_extending_twice_equals_extending_once():
+    model = pushed_blocks(1.0)
+    n = model.particles.count
+    a = np.array([[0, n - 1], [1, n - 2]])
+    b = np.array([[2, n - 3]])
+    once = extend_model(model, np.vstack([a, b]))
+    twice = extend_model(extend_model(model, a), b)
+    for f in once.constants.__dataclass_fields__:
+        assert np.array_equal(getattr(once.constants, f), getattr(twice.constants, f))
+
+
+def test_implicit_blocks_pass_through_without_search_and_touch_with_it():
+    # without the search the pushed block passes through the fixed one (centres cross)
+    off = LoadHistoryRunner(pushed_blocks(8.0), np.linspace(0, 1, 41)[1:], "cholmod", loaded="push")
+    off.run()
+    a, b = centres(off.model, off.state.u)
+    assert a > b and off.model.pairs.count == pushed_blocks(8.0).pairs.count
+    # with it: 2 mm of free travel, then 1.5 um pressed into the fixed block
+    model = pushed_blocks(2.0015)
+    run = LoadHistoryRunner(
+        model, np.linspace(0, 1, 41)[1:], "cholmod", loaded="push", contact=SearchOptions(0.5)
+    )
+    run.run()
+    assert not run.stopped_reason
+    a, b = centres(run.model, run.state.u)
+    assert b - a > K - 0.01  # the centres stay a block width plus a spacing apart
+    reaction = run.reactions(run.state)["fix"][0]
+    direct, touching = contact_reaction(run.model, run.state.u, model.pairs.count)
+    assert touching >= K  # the facing columns touch
+    assert reaction == pytest.approx(direct, rel=1e-9)
+    assert reaction < -10.0  # the fixed block is pushed in +x (reaction on it is -x)
+    assert run.search is not None and run.search.builds <= 10  # 40 steps of 0.05 mm
+
+
+def test_search_without_new_contacts_changes_nothing():
+    targets = np.linspace(0, 1, 5)[1:]
+    a = LoadHistoryRunner(pushed_blocks(0.5), targets, "cholmod", loaded="push")
+    b = LoadHistoryRunner(
+        pushed_blocks(0.5), targets, "cholmod", loaded="push", contact=SearchOptions(0.5)
+    )
+    ra, rb = a.run(), b.run()
+    assert b.model.pairs.count == a.model.pairs.count
+    assert np.array_equal(a.state.u, b.state.u) and [r.row() for r in ra] == [r.row() for r in rb]
+
+
+def _free_block_flight(search: NeighbourList | None, steps: int):
+    model = pushed_blocks(0.0)
+    xs = model.particles.positions[:, 0]
+    fixed = DirichletSet("fix", np.flatnonzero(xs == xs.max()), (0, 1), (0.0, 0.0))
+    model = build_model(model.particles, model.pairs, LAW, [fixed])
+    n = model.particles.count
+    v0 = np.zeros((n, 2))
+    v0[: n // 2, 0] = 4e3  # mm/s towards the fixed block
+    gaps: list[float] = []
+    res = integrate(
+        model,
+        initial_state(model),
+        None,
+        steps,
+        options=DynamicsOptions(density=RHO),
+        velocity=v0,
+        search=search,
+        callback=lambda rec: None,
+    )
+    return model, res, gaps
+
+
+def test_explicit_block_passes_through_without_search_and_bounces_with_it():
+    model, off, _ = _free_block_flight(None, 16000)
+    a, b = centres(model, off.state.u)
+    assert a > b  # flew through
+    search = NeighbourList(SearchOptions(0.5), model.pairs.count)
+    model, on, _ = _free_block_flight(search, 6000)
+    a, b = centres(model, on.state.u)
+    assert b - a > K - 0.01
+    n = model.particles.count
+    assert on.velocity[: n // 2, 0].mean() < -0.8 * 4e3  # bounced back, little energy kept
+    assert on.model is not None and on.model.pairs.count > model.pairs.count
+    assert search.builds <= 6000 * 4e3 * on.dt / 0.25 + 2  # one build per half-skin travelled
+
+
+def test_explicit_quasi_static_push_matches_the_implicit_reaction():
+    push = 2.0015
+    model = pushed_blocks(push)
+    implicit = LoadHistoryRunner(
+        model, np.linspace(0, 1, 41)[1:], "cholmod", loaded="push", contact=SearchOptions(0.5)
+    )
+    implicit.run()
+    ref = implicit.reactions(implicit.state)["fix"][0]
+    # explicit: ramp to the same push in 8000 steps, hold 4000 with viscous damping
+    search = NeighbourList(SearchOptions(0.5), model.pairs.count)
+    n_ramp, n_hold = 8000, 4000
+    res = integrate(model, initial_state(model), None, 1, options=DynamicsOptions(density=RHO))
+    dt = res.dt
+    T = n_ramp * dt
+    res = integrate(
+        model,
+        initial_state(model),
+        dt,
+        n_ramp + n_hold,
+        load=lambda t: min(t / T, 1.0),
+        options=DynamicsOptions(density=RHO, viscous_damping=2e5),
+        search=search,
+    )
+    grown = res.model
+    assert grown is not None
+    f = res.state.internal_force
+    fix = grown.constraints[1].indices
+    explicit = float(f.reshape(-1, 2)[fix, 0].sum())
+    assert explicit == pytest.approx(ref, rel=0.02)
+
+
+def _checkpointed(make, stop: int):
+    """Run ``make()`` to the end, and to ``stop`` then resume a fresh one: the two histories."""
+    full = make(None, None)
+    rows = [r.row() for r, _ in full.steps()]
+    first = make(None, None)
+    it = first.steps()
+    head = [next(it)[0].row() for _ in range(stop)]
+    snap, st, rem = first.snapshot(), first.state.without_caches(), list(first.removals)
+    second = make(st, rem)
+    second.restore(snap)
+    tail = [r.row() for r, _ in second.steps()]
+    return full, second, rows, head + tail
+
+
+def test_implicit_resume_is_bit_identical():
+    def make(state, removals):
+        return LoadHistoryRunner(
+            pushed_blocks(2.0015), np.linspace(0, 1, 41)[1:], loaded="push",
+            contact=SearchOptions(0.5), state=state, removals=removals,
+        )  # fmt: skip
+
+    full, second, rows, resumed = _checkpointed(make, 38)  # past the first contacts
+    assert second.model.pairs.count == full.model.pairs.count > pushed_blocks(1.0).pairs.count
+    assert rows == resumed
+    assert np.array_equal(full.state.u, second.state.u)
+
+
+def test_explicit_resume_is_bit_identical():
+    model = pushed_blocks(2.0015)
+    opts = DynamicRunOptions(density=RHO, duration=2e-3, viscous_damping=1e5)
+    dt = 2e-3 / 8000
+    plan = DynamicRun(opts, dt, 8000, 400, 1.0 / 2e-3)
+
+    def make(state, removals):
+        return DynamicRunner(
+            model, plan, state=state, removals=removals, contact=SearchOptions(0.5)
+        )  # fmt: skip
+
+    full, second, rows, resumed = _checkpointed(make, 17)
+    assert full.model.pairs.count > model.pairs.count
+    assert rows == resumed
+    assert np.array_equal(full.state.u, second.state.u)
+
+
+def test_mpirun_refuses_the_search():
+    from pldem.session import RunError, _serial_only
+
+    setup = SimpleNamespace(dynamics=None, contact=SearchOptions(0.5))
+    with pytest.raises(RunError, match="contact.search"):
+        _serial_only(setup, True)  # type: ignore[arg-type]
+    _serial_only(setup, False)  # type: ignore[arg-type]
