@@ -52,7 +52,7 @@ class CutCause(IntEnum):
     RIGID = 5
     """It joins the body to a rigid platen's wall particle (:mod:`pldem.rigid`): contact only."""
     CONTACT = 6
-    """Found during the run by the contact search for new neighbours (:mod:`pldem.contact_search`)."""
+    """Added during the run by the search for new neighbours (:mod:`pldem.contact_search`)."""
 
 
 @dataclass(frozen=True)

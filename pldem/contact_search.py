@@ -38,7 +38,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from .bonds import CutCause, PairTable
-from .model import Model, PairConstants, build_model
+from .model import Model, PairConstants, pair_constants
 from .options import Options, option
 from .specs import Boolean, Number
 from .state import State
@@ -47,7 +47,7 @@ Array = NDArray[np.float64]
 IndexArray = NDArray[np.int64]
 
 
-def near_pairs(positions: Array, radii: Array, margin: float) -> IndexArray:
+def near_pairs(positions: Array, radii: Array, margin: float, sort: bool = True) -> IndexArray:
     """Every pair ``(i, j)``, ``i < j``, with ``|x_j - x_i| <= r_i + r_j + margin``.
 
     Parameters
@@ -58,11 +58,13 @@ def near_pairs(positions: Array, radii: Array, margin: float) -> IndexArray:
         Particle radii (mm).
     margin : float
         Distance beyond touching (mm), >= 0.
+    sort : bool
+        Return the pairs in lexicographic order (independent of the tree); False
+        leaves them in the tree's order (a build sorts only the new ones).
 
     Returns
     -------
     ndarray of int, shape [k, 2]
-        The pairs in lexicographic order (independent of the tree).
     """
     tree = cKDTree(positions)
     cut = 2.0 * float(radii.max()) + margin
@@ -75,14 +77,25 @@ def near_pairs(positions: Array, radii: Array, margin: float) -> IndexArray:
     dist = np.sqrt(np.einsum("kd,kd->k", d, d))
     keep = dist <= radii[i] + radii[j] + margin
     pairs = pairs[keep]
-    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
+    return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if sort else pairs
 
 
-def new_pairs(table: PairTable, candidates: IndexArray, n: int) -> IndexArray:
-    """The rows of ``candidates`` [k, 2] (``i < j``) that are not in ``table``; [k', 2]."""
+def pair_keys(table: PairTable, n: int) -> IndexArray:
+    """Sorted keys ``i n + j`` [m] of the pairs of ``table`` (for :func:`new_pairs`)."""
+    return np.sort(table.i * n + table.j)
+
+
+def new_pairs(
+    table: PairTable, candidates: IndexArray, n: int, known: IndexArray | None = None
+) -> IndexArray:
+    """The rows of ``candidates`` [k, 2] (``i < j``) that are not in ``table``; [k', 2].
+
+    ``known`` is :func:`pair_keys` of ``table`` when the caller keeps it.
+    """
     if candidates.shape[0] == 0:
         return candidates
-    known = np.sort(table.i * n + table.j)
+    if known is None:
+        known = pair_keys(table, n)
     keys = candidates[:, 0] * n + candidates[:, 1]
     pos = np.searchsorted(known, keys)
     found = np.zeros(keys.shape, dtype=bool)
@@ -95,7 +108,7 @@ def extend_model(model: Model, added: IndexArray) -> Model:
     """``model`` with the pairs ``added`` [k, 2] appended as contact-only pairs.
 
     Their constants are exactly those :func:`pldem.model.build_model` gives the
-    same pairs (computed by it on the added pairs alone, elementwise), so a
+    same pairs (:func:`pldem.model.pair_constants`, elementwise), so a
     model extended in two stages equals one extended once.  With the many-body
     term, each particle's energy share ``1 / (pairs of i)`` counts the new
     pairs (they carry no bond, so ``W_i`` and the term's stiffness are unchanged).
@@ -109,8 +122,7 @@ def extend_model(model: Model, added: IndexArray) -> Model:
     bonded = np.zeros(i.size, dtype=bool)
     cut = np.full(i.size, CutCause.CONTACT, dtype=np.int8)
     extra = PairTable(i, j, length, bonded, cut)
-    part = build_model(model.particles, extra, model.law, model.constraints, model.contact)
-    c, e = model.constants, part.constants
+    c, e = model.constants, pair_constants(model.particles, extra, model.law)
     constants = PairConstants(
         **{f: np.concatenate([getattr(c, f), getattr(e, f)]) for f in c.__dataclass_fields__}
     )
@@ -213,6 +225,8 @@ class NeighbourList:
         self.builds = 0
         self.build_u: Array | None = None
         self.margin = float(options.skin)
+        self._known: IndexArray | None = None  # pair_keys of the table of the last build
+        self._known_count = -1
 
     def moved(self, u: Array) -> float:
         """Largest particle displacement since the last build (mm); inf before the first."""
@@ -233,13 +247,20 @@ class NeighbourList:
         ``d`` beyond what the last list covered.
         """
         m = self.options.skin if margin is None else max(float(margin), self.options.skin)
-        x = model.particles.positions + u
-        cand = near_pairs(x, model.particles.radii, m)
-        added = new_pairs(model.pairs, cand, model.particles.count)
+        n = model.particles.count
+        if self._known is None or self._known_count != model.pairs.count:
+            self._known = pair_keys(model.pairs, n)
+        cand = near_pairs(model.particles.positions + u, model.particles.radii, m, sort=False)
+        added = new_pairs(model.pairs, cand, n, self._known)
+        added = added[np.lexsort((added[:, 1], added[:, 0]))]
         self.builds += 1
         self.build_u = np.array(u, dtype=float)
         self.margin = m
-        return extend_model(model, added)
+        grown = extend_model(model, added)
+        if added.shape[0]:
+            self._known = np.sort(np.concatenate([self._known, added[:, 0] * n + added[:, 1]]))
+        self._known_count = grown.pairs.count
+        return grown
 
     def added_pairs(self, model: Model) -> IndexArray:
         """The pairs the searches appended to ``model`` [k, 2] (what a checkpoint keeps)."""

@@ -315,8 +315,10 @@ class LoadHistoryRunner:
             if self.share.distributed:
                 raise ValueError("the contact search (contact.search) is serial only")
             if self.fracture.enabled and self.stepping.mode == "path":
-                raise ValueError("the contact search (contact.search) needs stepping.mode "
-                                 "'fixed' or 'event', not 'path'")
+                raise ValueError(
+                    "the contact search (contact.search) needs stepping.mode "
+                    "'fixed' or 'event', not 'path'"
+                )
             self.search = NeighbourList(contact, model.pairs.count)
         dim = model.dim
         # local DOFs [k, dim] of the owned particles of every constraint set (for reactions)

@@ -113,6 +113,30 @@ class Model:
         return None if self.loads is None else self.loads.at(load_factor)
 
 
+def pair_constants(particles: Particles, pairs: PairTable, law: LennardJonesLaw) -> PairConstants:
+    """The per-pair constants of ``pairs`` (module contract), each computed pair by pair."""
+    L = pairs.length
+    R = law.well_distance(L)
+    rho = peak_ratio(law.n)
+    # Contact where the surfaces touch, or at the reference distance for a pair that starts
+    # closer (irregular mesh-cell neighbours): no contact-only pair pushes at rest.
+    touch = np.minimum(particles.radii[pairs.i] + particles.radii[pairs.j], L)
+    # Contact hard core placed like the cohesive one of a touching pair: the same
+    # compressive response whether a nearest bond is intact or broken (docs/model.md).
+    contact_s = touch * law.critical_strain / (rho - 1.0)
+    return PairConstants(
+        offset=particles.positions[pairs.j] - particles.positions[pairs.i],
+        R=R,
+        r0=L - R,
+        s_d=rho * R,
+        contact_r0=touch - contact_s,
+        contact_s=contact_s,
+        contact_c=contact_coefficient(law.K0, contact_s, law.contact_exponent),
+        contact_gap=L - touch,
+        s_break=law.break_ratio * R,
+    )
+
+
 def build_model(
     particles: Particles,
     pairs: PairTable,
@@ -134,31 +158,12 @@ def build_model(
     for s in constraints:
         if s.indices.size and (s.indices.max() >= particles.count or s.indices.min() < 0):
             raise ValueError(f"constraint set {s.name!r} names particles outside 0..n-1")
-    L = pairs.length
-    R = law.well_distance(L)
-    rho = peak_ratio(law.n)
-    # Contact where the surfaces touch, or at the reference distance for a pair that starts
-    # closer (irregular mesh-cell neighbours): no contact-only pair pushes at rest.
-    touch = np.minimum(particles.radii[pairs.i] + particles.radii[pairs.j], L)
-    # Contact hard core placed like the cohesive one of a touching pair: the same
-    # compressive response whether a nearest bond is intact or broken (docs/model.md).
-    contact_s = touch * law.critical_strain / (rho - 1.0)
-    constants = PairConstants(
-        offset=particles.positions[pairs.j] - particles.positions[pairs.i],
-        R=R,
-        r0=L - R,
-        s_d=rho * R,
-        contact_r0=touch - contact_s,
-        contact_s=contact_s,
-        contact_c=contact_coefficient(law.K0, contact_s, law.contact_exponent),
-        contact_gap=L - touch,
-        s_break=law.break_ratio * R,
-    )
+    constants = pair_constants(particles, pairs, law)
     layout = dof_layout(constraints, particles.count, particles.dim)
     volumetric = None
     if volumetric_modulus != 0.0:
         volumetric = build_volumetric(
-            particles.volumes, pairs.i, pairs.j, L, pairs.bonded, volumetric_modulus,
+            particles.volumes, pairs.i, pairs.j, pairs.length, pairs.bonded, volumetric_modulus,
             reference_weight,
         )  # fmt: skip
     if loads is not None:

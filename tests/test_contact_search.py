@@ -83,7 +83,7 @@ def test_near_pairs_and_every_build_equal_a_brute_force_search():
     search = NeighbourList(SearchOptions(0.3), model.pairs.count)
     u = np.zeros((n, 2))
     velocity = rng.normal(0.0, 0.02, (n, 2))
-    for step in range(60):
+    for _ in range(60):
         if search.due(u):
             model = search.build(model, u)
             x = X + u
@@ -266,3 +266,80 @@ def test_mpirun_refuses_the_search():
     with pytest.raises(RunError, match="contact.search"):
         _serial_only(setup, True)  # type: ignore[arg-type]
     _serial_only(setup, False)  # type: ignore[arg-type]
+
+
+BLOCKS_CASE = """
+[case]
+title = "Two blocks pushed together"
+
+[material]
+E = 2.0e4
+tensile_strength = 5.0
+
+[particles]
+arrangement = "square"
+spacing = 1.0
+
+[[geometry.bodies]]
+shape = "box"
+lower = [0.0, 0.0]
+upper = [3.0, 3.0]
+
+[[geometry.bodies]]
+shape = "box"
+lower = [6.0, 0.0]
+upper = [9.0, 3.0]
+
+[[supports]]
+name = "push"
+region = { xmax = 0.0 }
+fixed = ["y"]
+displacement = { x = 2.003 }
+
+[[supports]]
+name = "fix"
+region = { xmin = 9.0 }
+fixed = ["x", "y"]
+
+[loading]
+steps = 40
+
+[contact]
+search = true
+skin = 0.5
+"""
+
+
+def test_pldem_run_with_the_search_resumes_bit_for_bit(tmp_path):
+    from pldem.checkpoint import load_checkpoint
+    from pldem.cli import run as run_cli
+
+    case = tmp_path / "blocks.toml"
+    case.write_text(BLOCKS_CASE)
+    ref, out = tmp_path / "ref", tmp_path / "out"
+    assert run_cli.main([str(case), "-o", str(ref), "-q"]) == 0
+    off = tmp_path / "off.toml"
+    off.write_text(BLOCKS_CASE.replace("search = true", "search = false"))
+    assert run_cli.main([str(off), "-o", str(tmp_path / "off"), "-q"]) == 0
+    last = {
+        name: (d / "history.csv").read_text().splitlines()[-1]
+        for name, d in (("on", ref), ("off", tmp_path / "off"))
+    }
+    assert last["on"] != last["off"]  # the search changed the run: the blocks touch
+
+    def stop_at(step):
+        def hook(rec, state):
+            if rec.step == step:
+                raise KeyboardInterrupt
+
+        return hook
+
+    assert run_cli.main([str(case), "-o", str(out), "-q"], step_hook=stop_at(36)) == 130
+    ck = load_checkpoint(out / "checkpoint.npz")
+    assert ck.solver["contact_pairs"].shape[0] > 0  # new pairs listed before the contact
+    assert run_cli.main([str(case), "-o", str(out), "-q", "--resume"]) == 0
+    for name in ("history.csv", "removals.csv", "result.pvd"):
+        assert (ref / name).read_text() == (out / name).read_text()
+    vtus = sorted(p.name for p in (ref / "vtu").iterdir())
+    assert vtus == sorted(p.name for p in (out / "vtu").iterdir())
+    assert (ref / "vtu" / vtus[-1]).read_bytes() == (out / "vtu" / vtus[-1]).read_bytes()
