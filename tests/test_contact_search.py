@@ -212,7 +212,7 @@ def test_explicit_quasi_static_push_matches_the_implicit_reaction():
     f = res.state.internal_force
     fix = grown.constraints[1].indices
     explicit = float(f.reshape(-1, 2)[fix, 0].sum())
-    assert explicit == pytest.approx(ref, rel=0.02)
+    assert explicit == pytest.approx(ref, rel=1e-6)  # measured: 9e-12
 
 
 def _checkpointed(make, stop: int):
@@ -343,3 +343,25 @@ def test_pldem_run_with_the_search_resumes_bit_for_bit(tmp_path):
     vtus = sorted(p.name for p in (ref / "vtu").iterdir())
     assert vtus == sorted(p.name for p in (out / "vtu").iterdir())
     assert (ref / "vtu" / vtus[-1]).read_bytes() == (out / "vtu" / vtus[-1]).read_bytes()
+
+
+def test_one_load_step_through_the_gap_is_solved_again_with_the_new_contacts(monkeypatch):
+    import pldem.loading
+
+    def run(steps):
+        r = LoadHistoryRunner(
+            pushed_blocks(2.0015), np.linspace(0, 1, steps + 1)[1:], "cholmod", loaded="push",
+            contact=SearchOptions(0.5),
+        )  # fmt: skip
+        r.run()
+        return r
+
+    fine, one = run(40), run(1)
+    # the single step first passes through (no pair between the blocks at the start), the
+    # swept build finds the overlaps, and the re-solve ends where 40 small steps end
+    assert not one.stopped_reason and one.search is not None and one.search.builds == 2
+    ref = fine.reactions(fine.state)["fix"][0]
+    assert one.reactions(one.state)["fix"][0] == pytest.approx(ref, rel=1e-9)
+    monkeypatch.setattr(pldem.loading, "MAX_CONTACT_REDOS", 0)
+    stopped = run(1)
+    assert "new contacts after 0 re-solves" in stopped.stopped_reason
