@@ -125,8 +125,12 @@ def test_implicit_blocks_pass_through_without_search_and_touch_with_it():
     run = LoadHistoryRunner(
         model, np.linspace(0, 1, 41)[1:], "cholmod", loaded="push", contact=SearchOptions(0.5)
     )
-    run.run()
+    records = run.run()
     assert not run.stopped_reason
+    # the free travel takes one or two Newton iterations a step, the step that closes the
+    # gap more (measured: 2, then 1 each, then 5)
+    iterations = [r.newton_iterations for r in records]
+    assert max(iterations[:-1]) <= 2 and iterations[-1] > 2
     a, b = centres(run.model, run.state.u)
     assert b - a > K - 0.01  # the centres stay a block width plus a spacing apart
     reaction = run.reactions(run.state)["fix"][0]
