@@ -1604,14 +1604,23 @@ def _build_setup(case: Case) -> Setup:
         bounds=_body_bounds(g, mesh),
         dynamics=dynamics,
         notes=crack_notes(case, particles),
-        contact=(
-            ContactOptions.from_data(case.data["contact"], "contact").search_options(
-                particles.spacing
-            )
-            if "contact" in case.data
-            else None
-        ),
+        contact=_contact_search(case, particles, lo.stepping.mode),
     )
+
+
+def _contact_search(case: Case, particles: Particles, mode: str) -> SearchOptions | None:
+    """The ``[contact]`` search of ``case`` (skin in mm), or None when it is off."""
+    if "contact" not in case.data:
+        return None
+    search = ContactOptions.from_data(case.data["contact"], "contact")
+    if search.search and case.dynamics is None and case.fracture.enabled and mode == "path":
+        raise CaseError(
+            "the search checks between load steps: needs loading.mode 'fixed' or "
+            "'event', not 'path'",
+            "contact.search",
+            True,
+        )
+    return search.search_options(particles.spacing)
 
 
 CENTRE_TOLERANCE = 1e-6

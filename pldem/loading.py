@@ -316,7 +316,7 @@ class LoadHistoryRunner:
                 raise ValueError("the contact search (contact.search) is serial only")
             if self.fracture.enabled and self.stepping.mode == "path":
                 raise ValueError(
-                    "the contact search (contact.search) needs stepping.mode "
+                    "the contact search (contact.search) needs loading.mode "
                     "'fixed' or 'event', not 'path'"
                 )
             self.search = NeighbourList(contact, model.pairs.count)

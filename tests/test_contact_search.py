@@ -369,3 +369,13 @@ def test_one_load_step_through_the_gap_is_solved_again_with_the_new_contacts(mon
     monkeypatch.setattr(pldem.loading, "MAX_CONTACT_REDOS", 0)
     stopped = run(1)
     assert "new contacts after 0 re-solves" in stopped.stopped_reason
+
+
+def test_path_stepping_with_the_search_is_refused_in_one_line(tmp_path, capsys):
+    from pldem.cli import run as run_cli
+
+    case = tmp_path / "path.toml"
+    case.write_text(BLOCKS_CASE.replace("steps = 40", 'steps = 40\nmode = "path"'))
+    assert run_cli.main([str(case), "-o", str(tmp_path / "out"), "-q"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "contact.search" in err[0] and "'path'" in err[0]
