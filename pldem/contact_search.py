@@ -287,12 +287,23 @@ class NeighbourList:
         return extend_model(model, added)
 
 
-def penetrating(model: Model, u: Array, first: int) -> int:
-    """Number of pairs from index ``first`` on whose surfaces overlap at ``u`` (gap < 0)."""
-    from .assembly import pair_geometry
+def approached(model: Model, u0: Array, u1: Array, first: int) -> int:
+    """Pairs from index ``first`` on that came within contact on the way from ``u0`` to ``u1``.
 
+    Each pair's relative position is taken to move on the straight line between its
+    values at ``u0`` and ``u1`` [n, dim] (mm); counted are the pairs whose closest
+    approach on it is below contact (``r < r_c = L - g0``): overlapping at ``u1``, or
+    carried through each other and out during the step.
+    """
     if first >= model.pairs.count:
         return 0
     k = np.arange(first, model.pairs.count)
-    _, e, _ = pair_geometry(model, u, k)
-    return int(np.count_nonzero(e + model.constants.contact_gap[k] < 0.0))
+    i, j = model.pairs.i[k], model.pairs.j[k]
+    d0 = model.constants.offset[k] + (u0[j] - u0[i])
+    step = (u1[j] - u1[i]) - (u0[j] - u0[i])
+    a = np.einsum("kd,kd->k", step, step)
+    t = np.clip(-np.einsum("kd,kd->k", d0, step) / np.where(a > 0, a, 1.0), 0.0, 1.0)
+    closest = d0 + t[:, None] * step
+    r_min = np.sqrt(np.einsum("kd,kd->k", closest, closest))
+    touch = model.pairs.length[k] - model.constants.contact_gap[k]
+    return int(np.count_nonzero(r_min < touch))

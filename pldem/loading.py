@@ -28,7 +28,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_response
-from .contact_search import NeighbourList, SearchOptions, extend_state, penetrating
+from .contact_search import NeighbourList, SearchOptions, approached, extend_state
 from .equilibrium import (
     EquilibriumBackend,
     NewtonOptions,
@@ -1015,7 +1015,7 @@ class LoadHistoryRunner:
         if added == 0:
             return new, False
         new = extend_state(new, added)
-        return new, penetrating(self.model, new.u, first) > 0
+        return new, approached(self.model, self.state.u, new.u, first) > 0
 
     def _cut_back(
         self,

@@ -314,12 +314,15 @@ skin = 0.5
 """
 
 
-def test_pldem_run_with_the_search_resumes_bit_for_bit(tmp_path):
+def test_pldem_run_with_the_search_resumes_bit_for_bit(tmp_path, capsys):
     from pldem.checkpoint import load_checkpoint
+    from pldem.cli import info as info_cli
     from pldem.cli import run as run_cli
 
     case = tmp_path / "blocks.toml"
     case.write_text(BLOCKS_CASE)
+    assert info_cli.main([str(case)]) == 0
+    assert "contact search" in capsys.readouterr().out  # pldem info says it is on
     ref, out = tmp_path / "ref", tmp_path / "out"
     assert run_cli.main([str(case), "-o", str(ref), "-q"]) == 0
     off = tmp_path / "off.toml"
@@ -379,3 +382,28 @@ def test_path_stepping_with_the_search_is_refused_in_one_line(tmp_path, capsys):
     assert run_cli.main([str(case), "-o", str(tmp_path / "out"), "-q"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "contact.search" in err[0] and "'path'" in err[0]
+
+
+def test_a_load_step_that_carries_a_block_through_the_other_and_out_is_caught(monkeypatch):
+    import pldem.loading
+    from pldem.contact_search import approached
+
+    # pushed 10 mm in one step the left block ends beyond the right one without overlap
+    model = pushed_blocks(10.0)
+    free = LoadHistoryRunner(model, [1.0], "cholmod", loaded="push")
+    free.run()
+    a, b = centres(model, free.state.u)
+    assert a > b
+    both = extend_model(model, near_pairs(model.particles.positions, model.particles.radii, 20.0))
+    added = both.pairs.count - model.pairs.count
+    u1 = free.state.u
+    x1 = model.particles.positions + u1
+    d = np.linalg.norm(
+        x1[both.pairs.j[model.pairs.count :]] - x1[both.pairs.i[model.pairs.count :]], axis=1
+    )
+    assert added > 0 and np.all(d >= 1.0 - 1e-12)  # no pair overlaps at the end ...
+    assert approached(both, np.zeros_like(u1), u1, model.pairs.count) > 0  # ... but they met
+    monkeypatch.setattr(pldem.loading, "MAX_CONTACT_REDOS", 0)
+    run = LoadHistoryRunner(model, [1.0], "cholmod", loaded="push", contact=SearchOptions(0.5))
+    run.run()
+    assert "new contacts after 0 re-solves" in run.stopped_reason

@@ -139,6 +139,10 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     t.add_row(
         "horizon", f"{cal.horizon:g} mean radii = {cal.horizon * parts.spacing / 2:g} {length}"
     )
+    if setup.contact is not None:  # [contact] search = true
+        skin = setup.contact.skin
+        rule = f"skin {skin:g} {length}, rebuilt per {skin / 2:g} {length} moved"
+        t.add_row("contact search", rule)
     t.add_row("DOFs", f"{model.n_dofs}")
     t.add_row("  free", f"{model.layout.free.size}")
     t.add_row("  prescribed", f"{model.layout.prescribed.size}")
