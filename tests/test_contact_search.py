@@ -15,7 +15,7 @@ import pytest
 from pldem import DirichletSet, build_model, initial_state
 from pldem.bonds import CutCause, find_pairs
 from pldem.contact_search import NeighbourList, SearchOptions, extend_model, near_pairs
-from pldem.dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions
+from pldem.dynamic_run import DynamicRunner, DynamicRunOptions, plan_run
 from pldem.dynamics import DynamicsOptions, integrate
 from pldem.loading import LoadHistoryRunner
 from pldem.pair_laws import LennardJonesLaw, contact_force
@@ -152,38 +152,32 @@ def test_search_without_new_contacts_changes_nothing():
     assert np.array_equal(a.state.u, b.state.u) and [r.row() for r in ra] == [r.row() for r in rb]
 
 
-def _free_block_flight(search: NeighbourList | None, steps: int):
+def _free_block_flight(search: NeighbourList | None, steps: int, speed: float):
+    """The left block thrown at ``speed`` (mm/s) against the right one, held at its right edge."""
     model = pushed_blocks(0.0)
     xs = model.particles.positions[:, 0]
     fixed = DirichletSet("fix", np.flatnonzero(xs == xs.max()), (0, 1), (0.0, 0.0))
     model = build_model(model.particles, model.pairs, LAW, [fixed])
     n = model.particles.count
     v0 = np.zeros((n, 2))
-    v0[: n // 2, 0] = 4e3  # mm/s towards the fixed block
-    gaps: list[float] = []
+    v0[: n // 2, 0] = speed
+    opts = DynamicsOptions(density=RHO, record_every=steps)
     res = integrate(
-        model,
-        initial_state(model),
-        None,
-        steps,
-        options=DynamicsOptions(density=RHO),
-        velocity=v0,
-        search=search,
-        callback=lambda rec: None,
+        model, initial_state(model), None, steps, options=opts, velocity=v0, search=search
     )
-    return model, res, gaps
+    return model, res
 
 
 def test_explicit_block_passes_through_without_search_and_bounces_with_it():
-    model, off, _ = _free_block_flight(None, 16000)
+    model, off = _free_block_flight(None, 6000, 1.2e4)  # no contact: the speed is free
     a, b = centres(model, off.state.u)
     assert a > b  # flew through
     search = NeighbourList(SearchOptions(0.5), model.pairs.count)
-    model, on, _ = _free_block_flight(search, 6000)
+    model, on = _free_block_flight(search, 6000, 4e3)
     a, b = centres(model, on.state.u)
     assert b - a > K - 0.01
     n = model.particles.count
-    assert on.velocity[: n // 2, 0].mean() < -0.8 * 4e3  # bounced back, little energy kept
+    assert on.velocity[: n // 2, 0].mean() < -0.8 * 4e3  # bounced back (measured: 95 %)
     assert on.model is not None and on.model.pairs.count > model.pairs.count
     assert search.builds <= 6000 * 4e3 * on.dt / 0.25 + 2  # one build per half-skin travelled
 
@@ -208,7 +202,7 @@ def test_explicit_quasi_static_push_matches_the_implicit_reaction():
         dt,
         n_ramp + n_hold,
         load=lambda t: min(t / T, 1.0),
-        options=DynamicsOptions(density=RHO, viscous_damping=2e5),
+        options=DynamicsOptions(density=RHO, viscous_damping=2e5, record_every=n_ramp + n_hold),
         search=search,
     )
     grown = res.model
@@ -227,6 +221,7 @@ def _checkpointed(make, stop: int):
     it = first.steps()
     head = [next(it)[0].row() for _ in range(stop)]
     snap, st, rem = first.snapshot(), first.state.without_caches(), list(first.removals)
+    assert snap["contact_pairs"].shape[0] > 0  # the checkpoint holds grown pairs
     second = make(st, rem)
     second.restore(snap)
     tail = [r.row() for r, _ in second.steps()]
@@ -248,17 +243,21 @@ def test_implicit_resume_is_bit_identical():
 
 def test_explicit_resume_is_bit_identical():
     model = pushed_blocks(2.0015)
-    opts = DynamicRunOptions(density=RHO, duration=2e-3, viscous_damping=1e5)
-    dt = 2e-3 / 8000
-    plan = DynamicRun(opts, dt, 8000, 400, 1.0 / 2e-3)
+    opts = DynamicRunOptions(
+        density=RHO, duration=6e-4, viscous_damping=1e5, output_interval=3e-5
+    )  # 20 records; the blocks touch in the last
+    plan = plan_run(model, opts, 2.0015)
 
     def make(state, removals):
         return DynamicRunner(
             model, plan, state=state, removals=removals, contact=SearchOptions(0.5)
         )  # fmt: skip
 
-    full, second, rows, resumed = _checkpointed(make, 17)
+    full, second, rows, resumed = _checkpointed(make, 17)  # new pairs listed by then
+    assert not full.stopped_reason and len(rows) >= 20
     assert full.model.pairs.count > model.pairs.count
+    assert full.search is not None and full.search.builds <= 12
+    assert rows[-1]["reaction"] > 10.0  # the blocks press on each other at the end
     assert rows == resumed
     assert np.array_equal(full.state.u, second.state.u)
 
