@@ -131,6 +131,7 @@ def test_implicit_blocks_pass_through_without_search_and_touch_with_it():
     # gap more (measured: 2, then 1 each, then 5)
     iterations = [r.newton_iterations for r in records]
     assert max(iterations[:-1]) <= 2 and iterations[-1] > 2
+    assert records[-1].broken_bonds == 0  # the added pairs are no broken bonds
     a, b = centres(run.model, run.state.u)
     assert b - a > K - 0.01  # the centres stay a block width plus a spacing apart
     reaction = run.reactions(run.state)["fix"][0]
@@ -406,3 +407,22 @@ def test_a_load_step_that_carries_a_block_through_the_other_and_out_is_caught(mo
     run = LoadHistoryRunner(model, [1.0], "cholmod", loaded="push", contact=SearchOptions(0.5))
     run.run()
     assert "new contacts after 0 re-solves" in run.stopped_reason
+
+
+def test_a_new_pair_that_starts_closer_than_touching_pushes_nothing_at_rest():
+    from pldem.assembly import pair_response
+
+    # radii 0.6 at distance 1: overlapping by 0.2, but beyond the horizon of 1 mean radius
+    x = np.array([[0.0, 0.0], [1.0, 0.0], [5.0, 0.0]])
+    p = Particles(x, np.full(3, 0.6), np.ones(3), "custom", 1.0, 1.0)
+    model = build_model(p, find_pairs(p, 1.0), LAW, [])
+    assert model.pairs.count == 0
+    search = NeighbourList(SearchOptions(0.1), 0)
+    grown = search.build(model, np.zeros((3, 2)))
+    assert grown.pairs.count == 1 and grown.constants.contact_gap[0] == 0.0
+    u = np.zeros((3, 2))
+    resp = pair_response(grown, u, np.zeros(1, dtype=bool))
+    assert resp.F[0] == 0.0 and not resp.in_contact[0]
+    u[1, 0] = -1e-6  # pushed closer: it repels with K0 at first
+    resp = pair_response(grown, u, np.zeros(1, dtype=bool))
+    assert resp.in_contact[0] and resp.F[0] == pytest.approx(-LAW.K0 * 1e-6, rel=1e-3)
