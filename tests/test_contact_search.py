@@ -426,3 +426,20 @@ def test_a_new_pair_that_starts_closer_than_touching_pushes_nothing_at_rest():
     u[1, 0] = -1e-6  # pushed closer: it repels with K0 at first
     resp = pair_response(grown, u, np.zeros(1, dtype=bool))
     assert resp.in_contact[0] and resp.F[0] == pytest.approx(-LAW.K0 * 1e-6, rel=1e-3)
+
+
+def test_extending_a_model_with_the_many_body_term_books_its_energy_on_every_pair():
+    from pldem.assembly import pair_response
+
+    p = two_blocks()
+    base = build_model(p, find_pairs(p, 5.0), LAW, [], volumetric_modulus=1e3)
+    n = p.count
+    grown = extend_model(base, np.array([[K * K - 1, K * K], [K * K - 2, K * K + 1]]))
+    count = np.bincount(grown.pairs.i, minlength=n) + np.bincount(grown.pairs.j, minlength=n)
+    assert grown.volumetric is not None and base.volumetric is not None
+    assert np.array_equal(grown.volumetric.share, 1.0 / count)
+    assert np.array_equal(grown.volumetric.stiffness, base.volumetric.stiffness)
+    u = np.random.default_rng(1).normal(0.0, 1e-4, (n, 2))
+    e_base = pair_response(base, u, base.pairs.bonded.copy()).energy.sum()
+    e_grown = pair_response(grown, u, grown.pairs.bonded.copy()).energy.sum()
+    assert e_grown == pytest.approx(e_base, rel=1e-12)  # the far pairs add no energy
