@@ -20,8 +20,11 @@ Eqs. 9-10 (docs/model.md, "Contact search for new neighbours").
   the table can have come within contact (each end moved less than half the
   margin), so one ``max |u - u_build|`` per step is the whole cost of a step
   without a build.
-* A new pair gets the constants a broken nearest bond of the same two
-  particles gets from :func:`pldem.model.build_model`: contact at
+* The implicit run builds after a load step at the step's start with the
+  margin widened by twice the step's largest displacement, and solves the step
+  again when a new pair came within contact on the way (:func:`approached`).
+* A new pair gets the constants a broken bond between the same two particles
+  gets from :func:`pldem.model.build_model`: contact at
   ``r_c = min(r_i + r_j, L)`` with ``L = |X_j - X_i|`` its reference distance
   (so ``r_i + r_j`` for every pair beyond the horizon), the case's ``K0`` at
   first contact, ``s_c = r_c eps_c / (s_d/R - 1)`` and the exponent ``n_c``.
