@@ -307,6 +307,7 @@ def test_l_panel_outline_equals_the_notched_square_and_an_fe_solution():
         CutCause.NOTCH: 0,
         CutCause.BOUNDARY: 5,
         CutCause.RIGID: 0,
+        CutCause.CONTACT: 0,
     }
     assert bonds_per_particle(m.particles, pairs).min() >= 5
 
@@ -371,8 +372,10 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
     path.write_text(text)
     particles, pairs = build_body(parse_case(text))
     counts = pairs.contact_only_by_cause()
-    assert all(counts[c] > 0 for c in CutCause if c not in (CutCause.NONE, CutCause.RIGID)), counts
+    no_body_cause = (CutCause.NONE, CutCause.RIGID, CutCause.CONTACT)
+    assert all(counts[c] > 0 for c in CutCause if c not in no_body_cause), counts
     assert counts[CutCause.RIGID] == 0  # no platen
+    assert counts[CutCause.CONTACT] == 0  # the contact search adds pairs during a run only
     assert sum(counts.values()) == int((~pairs.bonded).sum())
     x, i, j = particles.positions, pairs.i, pairs.j
     # the crack's pairs are the ones crossing it; the outline's those across the corner
@@ -390,6 +393,8 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
         if cause is CutCause.RIGID:
             assert "platen" not in out  # shown only with platens
             continue
+        if cause is CutCause.CONTACT:
+            continue  # added during a run: pldem info shows the case's table
         name = "outline" if cause is CutCause.BOUNDARY else cause.name.lower()
         assert re.search(rf"\n    {name} +{count}\s", out), (name, count)
 
