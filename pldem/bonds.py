@@ -50,8 +50,10 @@ class CutCause(IntEnum):
     BOUNDARY = 4
     """It leaves the body through its outline or mesh surface (or crosses a zero-width slit)."""
     RIGID = 5
-    """It joins the body to a rigid platen's wall particle (:mod:`pldem.rigid`): contact only."""
-    CONTACT = 6
+    """It joins the body to a rigid body's wall particle (:mod:`pldem.rigid`): contact only."""
+    COHESIONLESS = 6
+    """The body is cohesionless (``potential.bonds = false``): every pair is contact only."""
+    CONTACT = 7
     """Added during the run by the search for new neighbours (:mod:`pldem.contact_search`)."""
 
 

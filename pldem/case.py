@@ -68,9 +68,10 @@ from .case_schema import (
 )
 from .constraints import DirichletSet
 from .contact_search import ContactOptions, SearchOptions
-from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, plan_run
+from .dynamic_run import DynamicRun, DynamicRunner, DynamicRunOptions, ExplicitSolver, plan_run
 from .equilibrium import NewtonOptions, OpeningControl
 from .files import MAX_CASE_BYTES, UnusableFileError, check_regular, read_text
+from .friction import rigid_friction
 from .geometry import (
     box_halfspaces,
     convex_halfspaces,
@@ -121,7 +122,13 @@ from .particles import (
     lattice_offsets,
     refit_radii,
 )
-from .rigid import RigidPlane, attach_planes
+from .rigid import (
+    RigidBody,
+    RigidCylinder,
+    RigidPlane,
+    attach_rigid_bodies,
+    inside_cylinder,
+)
 from .shapes import (
     CURVED,
     Primitive,
@@ -290,8 +297,8 @@ class Support:
     region: str | tuple[float, ...]
     components: tuple[int, ...]
     values: tuple[float, ...]
-    rigid: RigidPlane | None = None
-    """A ``[[rigid_bodies]]`` platen: its wall particles, not ``region``, are the set."""
+    rigid: RigidBody | None = None
+    """A ``[[rigid_bodies]]`` platen or cylinder: its wall particles are the set."""
 
     @property
     def max_value(self) -> float:
@@ -456,13 +463,14 @@ class Setup:
 
         ``load_factors`` replaces the targets (e.g. the first few); ``overrides``
         go to the runner (``equilibrium``, ``state``, ``removals``, ...).  With
-        ``dynamics``, a :class:`~pldem.dynamic_run.DynamicRunner` (serial only;
-        ``equilibrium`` then only says where the run is).
+        ``dynamics``, a :class:`~pldem.dynamic_run.DynamicRunner` (``equilibrium`` is then
+        an :class:`~pldem.dynamic_run.ExplicitSolver`, :func:`~pldem.dynamic_run.make_explicit`:
+        where the run is).
         """
         if self.dynamics is not None:
             eq = overrides.get("equilibrium")
-            if eq is not None and eq.share.distributed:
-                raise ValueError("a [dynamics] run is serial only; run it without mpirun")
+            if eq is not None and not isinstance(eq, ExplicitSolver):
+                raise TypeError("a [dynamics] run takes an ExplicitSolver (make_explicit)")
             return DynamicRunner(
                 self.model,
                 self.dynamics,
@@ -472,6 +480,7 @@ class Setup:
                 removals=overrides.get("removals"),
                 loaded=self.loaded_set,
                 contact=self.contact,
+                equilibrium=eq,
             )
         kwargs: dict[str, Any] = dict(
             linear_solver=self.linear_solver,
@@ -902,11 +911,24 @@ def _sections(data: dict, text: str, source: str) -> Case:
         )
     for b in data["rigid_bodies"]:
         moved = tuple(float(b["displacement"].get(c, 0.0)) for c in COMPONENTS[:dim])
-        norm = math.sqrt(sum(v * v for v in b["normal"]))
-        plane = RigidPlane(
-            b["name"], tuple(b["point"]), tuple(v / norm for v in b["normal"]), b["width"], moved
-        )
-        supports.append(Support(b["name"], "rigid plane", tuple(range(dim)), moved, plane))
+        body: RigidBody
+        if b["type"] == "cylinder":
+            axis = None
+            if "axis" in b:
+                norm = math.sqrt(sum(v * v for v in b["axis"]))
+                axis = tuple(v / norm for v in b["axis"])
+            arc = (b["arc"][0], b["arc"][1]) if "arc" in b else None
+            body = RigidCylinder(
+                b["name"], tuple(b["center"]), b["radius"], moved, axis, b.get("length", 0.0),
+                arc, b["friction"],
+            )  # fmt: skip
+        else:
+            norm = math.sqrt(sum(v * v for v in b["normal"]))
+            normal = tuple(v / norm for v in b["normal"])
+            body = RigidPlane(
+                b["name"], tuple(b["point"]), normal, b["width"], moved, b["friction"]
+            )
+        supports.append(Support(b["name"], f"rigid {b['type']}", tuple(range(dim)), moved, body))
     if mesh_path is None:  # (a mesh body's size is known when it is built)
         _check_displacements(data, geometry.size)
     forces = _forces(data, dim)
@@ -1279,8 +1301,10 @@ def build_body(case: Case, mesh: MeshBody | None = None) -> tuple[Particles, Pai
         mark(bonds_leaving(region, x, pairs.i, pairs.j, spacing), CutCause.BOUNDARY)
     elif len(g.bodies) > 1:  # a single primitive is convex: no bond between its sites leaves it
         mark(segments_leave_union(g.bodies, p, q, tol), CutCause.BOUNDARY)
+    if not pot.bonds:  # a granular assembly: contact only, whatever else cuts its pairs
+        mark(np.ones(pairs.count, dtype=bool), CutCause.COHESIONLESS)
     bonded = cut_by == CutCause.NONE
-    if not bonded.any():
+    if pot.bonds and not bonded.any():
         raise CaseError("the body has no bond", "potential.horizon", pot.horizon)
     # (sites of a perturbed lattice may come within (1 - 2 x 0.45) spacings of each other)
     closest = 0.2 if g.mesh_mode == "cells" else 0.05 if case.particles.irregular else 1.0
@@ -1352,7 +1376,7 @@ def _constraints(case: Case, particles: Particles) -> tuple[DirichletSet, ...]:
     sets = []
     names = [f"{a}{e}" for a in COMPONENTS[: particles.dim] for e in ("min", "max")]
     for k, s in enumerate(case.supports):
-        if s.rigid is not None:  # its wall particles: pldem.rigid.attach_planes
+        if s.rigid is not None:  # its wall particles: pldem.rigid.attach_rigid_bodies
             continue
         idx = _region_indices(particles, s.region, particles.spacing)
         if idx.size == 0:
@@ -1502,9 +1526,25 @@ def _build_setup(case: Case) -> Setup:
     _, loaded_name, axis = _loaded(case)
     loads = _loads(case, particles)
     planes = tuple(s.rigid for s in case.supports if s.rigid is not None)
+    for k, body in enumerate(planes):
+        if not isinstance(body, RigidCylinder):
+            continue
+        if not body.radius > 0.5 * spacing:
+            raise CaseError(
+                f"must exceed half the particle spacing {spacing:g} (the wall particles' radius)",
+                f"rigid_bodies[{k}].radius",
+                body.radius,
+            )
+        if np.any(inside_cylinder(body, particles.positions, 1e-9 * spacing)):
+            raise CaseError(
+                "puts particle centres of the body inside the cylinder (it must touch the "
+                "body from outside)",
+                f"rigid_bodies[{k}].center",
+                list(body.center),
+            )
     if planes:  # the wall particles follow the body's, whose indices the sets above keep
         particles, pairs, walls = _core(
-            "rigid_bodies", attach_planes, particles, pairs, planes, case.potential.horizon
+            "rigid_bodies", attach_rigid_bodies, particles, pairs, planes, case.potential.horizon
         )
         constraints = constraints + walls
     if loads is not None and all(s.max_value == 0.0 for s in case.supports):
@@ -1565,7 +1605,21 @@ def _build_setup(case: Case) -> Setup:
         cal.volumetric_modulus,
         cal.reference_weight or None,
         loads,
+        not pot.bonds,
     )
+    rigid = [s.rigid for s in case.supports if s.rigid is not None]
+    if any(b.friction > 0.0 for b in rigid):
+        k = next(k for k, b in enumerate(rigid) if b.friction > 0.0)
+        if case.dynamics is None:
+            raise CaseError(
+                "Coulomb friction needs an explicit [dynamics] run (its slip law has no "
+                "potential and no symmetric tangent: docs/model.md, section 14)",
+                f"rigid_bodies[{k}].friction",
+                rigid[k].friction,
+            )
+        walls = model.constraints[len(model.constraints) - len(rigid) :]
+        friction = rigid_friction(model.pairs, walls, [b.friction for b in rigid], law.K0)
+        model = replace(model, friction=friction)
     # Making the solver once checks its name and options now rather than at the first solve.
     _core("solver.linear", make_linear_solver, case.solver.linear)
     lo = case.loading

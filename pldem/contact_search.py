@@ -125,7 +125,8 @@ def extend_model(model: Model, added: IndexArray) -> Model:
     bonded = np.zeros(i.size, dtype=bool)
     cut = np.full(i.size, CutCause.CONTACT, dtype=np.int8)
     extra = PairTable(i, j, length, bonded, cut)
-    c, e = model.constants, pair_constants(model.particles, extra, model.law)
+    e = pair_constants(model.particles, extra, model.law, closed_at_touch=model.closed_at_touch)
+    c = model.constants
     constants = PairConstants(
         **{f: np.concatenate([getattr(c, f), getattr(e, f)]) for f in c.__dataclass_fields__}
     )

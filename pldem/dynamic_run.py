@@ -18,8 +18,14 @@ checkpoint's solver snapshot, so ``--resume`` continues bit for bit.  The time s
 is fixed for the run (set from the undeformed stiffness), and so are the record
 steps: a resumed run takes exactly the steps of the uninterrupted one.
 
-Serial only (a distributed explicit run is not implemented).  With ``[contact] search
-= true`` the neighbour list is checked after every step (:mod:`pldem.contact_search`).
+Under ``mpirun -n N`` the same runner runs on every rank over the rank's
+:class:`~pldem.share.Share` (:func:`make_explicit`: the partition and
+decomposition of the quasi-static run, and a ghost exchange instead of a
+tangent): each rank integrates the particles it owns, takes its ghosts'
+displacements from their owners every step, and reduces every global number;
+the checkpoint holds the global velocity, so a run may be resumed on another
+number of ranks.  With ``[contact] search = true`` the neighbour list is checked
+after every step (:mod:`pldem.contact_search`; serial only, ``mpirun`` refuses it).
 """
 
 from __future__ import annotations
@@ -37,7 +43,7 @@ from .dynamics import DynamicsOptions, dof_masses, integrate, stable_time_step
 from .loading import FractureOptions, LoadHistoryRunner, Removal, StepDiagnostics, StepRecord
 from .model import Model
 from .options import Options, option
-from .share import serial_share
+from .share import Comm, Share, serial_share
 from .specs import REQUIRED, CaseError, Number
 from .state import State, initial_state
 
@@ -208,11 +214,27 @@ class DynamicStepRecord(StepRecord):
 
 
 class ExplicitSolver:
-    """What the session asks of an equilibrium solver, for a run that solves none."""
+    """What the session asks of an equilibrium solver, for a run that solves none.
 
-    def __init__(self, model: Model) -> None:
+    Parameters
+    ----------
+    model : Model
+        The whole model.
+    share : Share, optional
+        This process's share (default the whole model, :func:`~pldem.share.serial_share`).
+    exchange : callable, optional
+        The ghost exchange of a distributed share (:func:`pldem.dynamics.integrate`).
+    """
+
+    def __init__(
+        self,
+        model: Model,
+        share: Share | None = None,
+        exchange: Callable[[Array], None] | None = None,
+    ) -> None:
         self.model = model
-        self.share = serial_share(model)
+        self.share = serial_share(model) if share is None else share
+        self.exchange = exchange
         self.total_iterations = 0
 
     def describe(self) -> str:
@@ -225,6 +247,22 @@ class ExplicitSolver:
 
     def restore(self, snapshot: dict) -> None:
         """Nothing to rebuild."""
+
+
+def make_explicit(
+    model: Model, comm: Comm | None = None, partition: str = "auto"
+) -> ExplicitSolver:
+    """The :class:`ExplicitSolver` of ``model`` on the processes of ``comm``.
+
+    One process: the whole model.  More: this rank's share of the partition
+    (:func:`pldem.parallel.distribute_explicit`) and its ghost exchange.
+    """
+    if comm is None or comm.size == 1:
+        return ExplicitSolver(model)
+    from .parallel import distribute_explicit  # PETSc and MPI only when a run is distributed
+
+    share, exchange = distribute_explicit(model, comm, partition)
+    return ExplicitSolver(model, share, exchange)
 
 
 def _shifted(path: Callable[[float], float], t0: float) -> Callable[[float], float]:
@@ -245,11 +283,13 @@ class DynamicRunner(LoadHistoryRunner):
         ``enabled`` decides whether bonds break (the strategy is moot: in time, each
         bond breaks in the step it passes ``s_break``).
     state, removals : optional
-        Start state and removals before it (a checkpoint's).
+        Start state and removals before it (a checkpoint's, global numbering).
     loaded : str, optional
         The loaded constraint set.
     contact : SearchOptions, optional
-        The contact search for new neighbours, checked after every step.
+        The contact search for new neighbours, checked after every step (serial only).
+    equilibrium : ExplicitSolver, optional
+        Where the run is (:func:`make_explicit`); default the whole model on one process.
     """
 
     def __init__(
@@ -262,22 +302,27 @@ class DynamicRunner(LoadHistoryRunner):
         removals: list[Removal] | None = None,
         loaded: str | None = None,
         contact: SearchOptions | None = None,
+        equilibrium: ExplicitSolver | None = None,
     ) -> None:
         steps = run.record_steps if record_steps is None else record_steps
+        explicit = equilibrium or ExplicitSolver(model)
         super().__init__(
             model,
             steps,
             fracture=fracture,
             state=state,
             removals=removals,
-            equilibrium=ExplicitSolver(model),  # type: ignore[arg-type]
+            equilibrium=explicit,  # type: ignore[arg-type]
             loaded=loaded,
             contact=contact,
         )
+        self.exchange = explicit.exchange
+        local = self.model  # this process's particles (the whole model serially)
+        self.masses = dof_masses(local, run.options.density)
+        self.velocity = np.zeros((local.particles.count, local.dim))
         self.plan = run
-        self.masses = dof_masses(model, run.options.density)
-        self.velocity = np.zeros((model.particles.count, model.dim))
         self.damped = 0.0
+        self.tangential: Array | None = None  # the friction springs' (pldem.friction)
 
     # -- what the session asks ---------------------------------------------------
     def progress(self, state: State) -> float:
@@ -289,17 +334,20 @@ class DynamicRunner(LoadHistoryRunner):
         return state.step * self.plan.dt
 
     def snapshot(self) -> dict[str, Array]:
-        """Velocity and damped energy of the current state (the checkpoint's solver arrays).
+        """Velocity [n, dim], damped energy and friction history [k, dim], global (collective).
 
-        With the contact search, also its list and the pairs it added.
+        The checkpoint's solver arrays; with the contact search, also its list and
+        the pairs it added.
         """
-        snap = {
-            "dynamics_velocity": self.velocity.copy(),
+        out = {
+            "dynamics_velocity": self.share.global_u(self.velocity).copy(),
             "dynamics_damped": np.array(self.damped),
         }
+        if self.tangential is not None:
+            out["dynamics_tangential"] = self._global_springs(self.tangential)
         if self.search is not None:
-            snap.update(self.search.snapshot(self.model))
-        return snap
+            out.update(self.search.snapshot(self.model))
+        return out
 
     def restore(self, snapshot: dict[str, Array]) -> None:
         """Continue from :meth:`snapshot`."""
@@ -307,16 +355,43 @@ class DynamicRunner(LoadHistoryRunner):
             self._adopt(self.search.restore(self.reference, snapshot))
         if "dynamics_velocity" in snapshot:
             v = np.asarray(snapshot["dynamics_velocity"], dtype=float)
-            if v.shape != self.velocity.shape:
+            whole = (self.reference.particles.count, self.reference.dim)
+            if v.shape != whole:
                 raise ValueError(f"checkpoint velocity of shape {v.shape}")
-            self.velocity = v.copy()
+            self.velocity = np.array(self.share.local_particles(v), dtype=float)
             self.damped = float(snapshot["dynamics_damped"])
+            if "dynamics_tangential" in snapshot:
+                xi = np.asarray(snapshot["dynamics_tangential"], dtype=float)
+                self.tangential = xi[self._spring_ids()].copy()
+
+    def _spring_ids(self) -> NDArray[np.int64]:
+        """Index in the whole model's friction springs of each local one [k_local]."""
+        local, whole = self.model.friction, self.reference.friction
+        assert local is not None and whole is not None
+        position = np.full(self.reference.pairs.count, -1, dtype=np.int64)
+        position[whole.pairs] = np.arange(whole.pairs.size)
+        return position[self.share.global_pair_ids(local.pairs)]
+
+    def _global_springs(self, xi: Array) -> Array:
+        """The whole model's friction history [k, dim] from every process's owned springs."""
+        share = self.share
+        if not share.distributed:
+            return xi.copy()
+        local, whole = self.model.friction, self.reference.friction
+        assert local is not None and whole is not None and share.pair_owned is not None
+        own = share.pair_owned[local.pairs]
+        ids = share.comm.allgather(self._spring_ids()[own])
+        rows = share.comm.allgather(xi[own].reshape(-1)).reshape(-1, xi.shape[1])
+        out = np.zeros((whole.pairs.size, xi.shape[1]))
+        out[ids] = rows
+        return out
 
     def kinetic_energy(self) -> float:
-        """Kinetic energy (N mm) of the free DOFs at the current velocity."""
+        """Kinetic energy (N mm) of the free DOFs at the current velocity (collective)."""
+        share = self.share
         free = self.model.layout.free
         v = self.velocity.reshape(-1)[free]
-        return 0.5 * float(np.dot(self.masses[free] * v, v))
+        return 0.5 * share.dot(self.masses[free] * v, v, share.free_owned)
 
     def record(
         self,
@@ -353,6 +428,7 @@ class DynamicRunner(LoadHistoryRunner):
             viscous_damping=o.viscous_damping,
             local_damping=o.local_damping,
             break_bonds=self.fracture.enabled,
+            record_every=MAX_STEPS,  # the chunk's last step only: the records are the runner's
         )
         if self.search is not None and self.search.build_u is None:
             self._adopt(self.search.build(self.model, self.state.u))
@@ -388,20 +464,25 @@ class DynamicRunner(LoadHistoryRunner):
                 damped=self.damped,
                 removed=removed,
                 search=self.search,
+                tangential=self.tangential,
+                share=self.share,
+                exchange=self.exchange,
             )
             if res.model is not None and res.model is not self.model:
                 self._adopt(res.model)
             new = res.state
-            if not (np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity))):
+            finite = bool(np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity)))
+            if not self.share.comm.all(finite):
                 self.stopped_reason = (
                     f"non-finite displacement between steps {self.state.step} and {end} "
                     f"(time step {run.dt:.3g} s): reduce dynamics.time_step or dynamics.safety"
                 )
                 return
-            pairs = self.model.pairs
+            pairs = self.reference.pairs  # global bond ids (grown by the contact search)
             self.removals.extend(
                 Removal(step, bond, int(pairs.i[bond]), int(pairs.j[bond]), lf, q)
                 for step, bond, lf, q in removed
             )
             self.state, self.velocity, self.damped = new, res.velocity, res.damped
+            self.tangential = res.tangential
             yield self.record(new, 0, 0, len(removed), 0), new

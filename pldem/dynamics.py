@@ -64,9 +64,11 @@ from numpy.typing import NDArray
 from .assembly import internal_force, pair_blocks, pair_response
 from .contact_search import NeighbourList
 from .fracture import bonds_to_break, find_fragments
+from .friction import tangential_force, tangential_step
 from .loading import loaded_set
 from .model import Model
 from .particles import Particles
+from .share import Share, serial_share
 from .state import State
 
 Array = NDArray[np.float64]
@@ -108,6 +110,10 @@ def stiffness_row_sums(model: Model, u: Array, intact: NDArray[np.bool_]) -> Arr
         out[:, d] = np.bincount(model.pairs.i, row[:, d], n) + np.bincount(
             model.pairs.j, row[:, d], n
         )
+    fr = model.friction
+    if fr is not None:  # a tangential spring K_t (I - p p^T), bounded by K_t I: 2 K_t a row
+        for end in (model.pairs.i[fr.pairs], model.pairs.j[fr.pairs]):
+            out += np.bincount(end, 2.0 * fr.stiffness, n)[:, None]
     return out.ravel()
 
 
@@ -219,8 +225,8 @@ class DynamicRecord:
 class DynamicsResult:
     """Outcome of :func:`integrate`.
 
-    Final state and velocity [n, dim] (mm/s), records, time reached and step (s), and the energy
-    taken by damping so far (N mm).
+    Final state and velocity [n, dim] (mm/s), records, time reached and step (s), the energy
+    taken by damping so far (N mm) and the friction springs' history.
     """
 
     state: State
@@ -231,6 +237,8 @@ class DynamicsResult:
     damped: float = 0.0
     model: Model | None = None
     """The model the run ended with: the one passed, or it grown by the contact search."""
+    tangential: Array | None = None
+    """The friction springs' history [k, dim] (mm, :mod:`pldem.friction`); None without."""
 
 
 def _load_path(load: float | Callable[[float], float], lam0: float) -> Callable[[float], float]:
@@ -253,6 +261,9 @@ def integrate(
     damped: float = 0.0,
     removed: list[tuple[int, int, float, float]] | None = None,
     search: NeighbourList | None = None,
+    tangential: Array | None = None,
+    share: Share | None = None,
+    exchange: Callable[[Array], None] | None = None,
 ) -> DynamicsResult:
     """Integrate the equations of motion with velocity Verlet.
 
@@ -278,11 +289,41 @@ def integrate(
     damped : float
         Energy taken by damping before ``state`` (N mm), when continuing a run.
     removed : list, optional
-        Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed.
+        Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed
+        (global bond ids, ascending within a step).
     search : NeighbourList, optional
         The contact search for new neighbours (:mod:`pldem.contact_search`): checked
         after every drift, built when a particle has moved half its margin; the grown
         model is ``DynamicsResult.model`` and the state's pair arrays grow with it.
+        Serial only (a distributed ``share`` refuses it).
+    tangential : ndarray, shape [k, dim], optional
+        History of the friction springs of ``model.friction`` (mm) at ``state``
+        (default zero: none stretched), when continuing a run (the local springs with
+        ``share``).
+    share : Share, optional
+        This process's share of the model (:mod:`pldem.share`); ``model`` is then
+        ``share.model``, the local one, ``state.u`` and ``velocity`` are local
+        ``[n_local, dim]`` and the bond states of ``state`` global.  Default: the
+        whole model (:func:`pldem.share.serial_share`).
+    exchange : callable, optional
+        ``exchange(u)`` writes the owners' values into the ghost free DOFs of the
+        flat local displacement ``u`` [n_local * dim], in place
+        (:class:`pldem.parallel.exchange.GhostExchange`); needed when ``share`` is
+        distributed.
+
+    Each process moves the free DOFs of the particles it owns, then takes its
+    ghosts' displacements from their owners; every global number (energies,
+    kinetic energy, reaction, work, which bonds break) is a reduction of the
+    share, so the serial run is the one-process case of the distributed one.
+    The owned forces are summed pair by pair in the same order as serially, so
+    the trajectory and the removals do not depend on the number of processes;
+    the reduced numbers differ by the order of their sums only.
+
+    The Coulomb friction of ``model.friction`` (:mod:`pldem.friction`) adds its
+    tangential forces to the internal force; its work (elastic and slip,
+    trapezoidal rule over every DOF) is booked as ``dissipated``.  Pairs the
+    contact search adds carry no friction spring (their indices follow the
+    friction pairs'), only the central contact force.
 
     The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
     the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
@@ -294,47 +335,77 @@ def integrate(
     DynamicsResult
     """
     opts = options or DynamicsOptions()
+    share = serial_share(model) if share is None else share
+    if share.model is not model:
+        raise ValueError("integrate: model must be share.model (the local model)")
+    if share.distributed and exchange is None:
+        raise ValueError("integrate: a distributed share needs a ghost exchange")
+    if share.distributed and search is not None:
+        raise ValueError("the contact search (contact.search) is serial only")
+    comm, ref = share.comm, share.reference
     lay = model.layout
     new = state.copy()
     u = new.u.reshape(-1)  # view
     m = dof_masses(model, opts.density)
-    free = lay.free
+    free, pres = lay.free, lay.prescribed
+    # the DOFs this process moves and counts: its own particles' (the ghosts' come from
+    # their owners through `exchange`)
+    mov = free if share.free_owned is None else free[share.free_owned]
+    pres_own = pres if share.prescribed_owned is None else pres[share.prescribed_owned]
     auto_dt = dt is None
+
+    def stable() -> float:
+        assert share is not None  # set above; the contact search rebinds it (serial only)
+        own = stable_time_step(model, new.u, share.local_pairs(new.intact), m, safety, mov)
+        return -comm.max(-own)  # the smallest over the processes
+
     if dt is None:
-        dt = stable_time_step(model, new.u, new.intact, m, safety)
+        dt = stable()
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"time step must be a positive number, got {dt!r}")
     path = _load_path(load, new.load_factor)
     v = np.zeros(model.n_dofs) if velocity is None else np.asarray(velocity, float).ravel().copy()
     values = lay.prescribed_values
     # the prescribed DOFs follow the path from its value at t = 0
-    u[lay.prescribed] = path(0.0) * values
+    u[pres] = path(0.0) * values
     new.load_factor = float(path(0.0))
-    set_name, comp, comp_value = loaded_set(model)
-    loaded = next((s for s in model.constraints if s.name == set_name), None)
-    loaded_dofs = loaded.indices * model.dim + comp if loaded is not None else None
+    set_name, comp, comp_value = loaded_set(ref)
+    loaded = next((s for s in ref.constraints if s.name == set_name), None)
+    loaded_dofs = None
+    if loaded is not None:
+        loaded_dofs = share.owned_particles(loaded.indices) * model.dim + comp
 
     def external(lam: float) -> Array:
         f_ext = model.external_force(lam)
         return np.zeros(model.n_dofs) if f_ext is None else f_ext
 
-    def grow(model: Model) -> Model:
+    def grow(model: Model, share: Share, ref: Model) -> tuple[Model, Share, Model]:
         """Build the neighbour list if due; the state's pair arrays follow the table."""
         if search is None or not search.due(new.u):
-            return model
+            return model, share, ref
         m_old = model.pairs.count
         model = search.build(model, new.u)
         added = model.pairs.count - m_old
-        if added:
-            new.intact = np.concatenate([new.intact, np.zeros(added, dtype=bool)])
-            if new.max_elongation is not None:
-                new.max_elongation = np.concatenate([new.max_elongation, np.zeros(added)])
-        return model
+        if not added:
+            return model, share, ref
+        new.intact = np.concatenate([new.intact, np.zeros(added, dtype=bool)])
+        if new.max_elongation is not None:
+            new.max_elongation = np.concatenate([new.max_elongation, np.zeros(added)])
+        share = serial_share(model)  # serial only: the whole (grown) model
+        return model, share, share.reference
 
     p_ext = external(new.load_factor)
-    model = grow(model)
-    resp = pair_response(model, new.u, new.intact)
+    model, share, ref = grow(model, share, ref)
+    intact = share.local_pairs(new.intact)
+    resp = pair_response(model, new.u, intact)
     f = internal_force(model, resp)
+    fr = model.friction
+    xi: Array | None = None
+    if fr is not None:
+        fi, fj = model.pairs.i[fr.pairs], model.pairs.j[fr.pairs]
+        xi = np.zeros((fr.pairs.size, model.dim)) if tangential is None else tangential.copy()
+        f_fr = tangential_force(fr, fi, fj, xi, model.particles.count)
+        f = f + f_fr
     c = opts.viscous_damping
     alpha = opts.local_damping
     records: list[DynamicRecord] = []
@@ -344,16 +415,20 @@ def integrate(
     t = 0.0
 
     def record(step: int) -> None:
-        kinetic = 0.5 * float(np.dot(m[free] * v[free], v[free]))
+        assert share is not None  # set above; the contact search rebinds it (serial only)
+        kinetic = 0.5 * comm.sum(float(np.dot(m[mov] * v[mov], v[mov])))
+        reaction = 0.0
+        if loaded_dofs is not None:
+            reaction = comm.sum(float((f - p_ext)[loaded_dofs].sum()))
         rec = DynamicRecord(
             step=new.step,
             time=float(t),
             load_factor=new.load_factor,
             displacement=new.load_factor * comp_value,
-            reaction=float((f - p_ext)[loaded_dofs].sum()) if loaded_dofs is not None else 0.0,
+            reaction=reaction,
             broken_now=broken_since,
-            broken_bonds=int(np.count_nonzero(model.pairs.bonded & ~new.intact)),
-            energy=float(resp.energy.sum()),
+            broken_bonds=int(np.count_nonzero(ref.pairs.bonded & ~new.intact)),
+            energy=share.pair_total(resp.energy),
             kinetic=kinetic,
             external_work=new.external_work,
             dissipated=new.dissipated,
@@ -366,63 +441,92 @@ def integrate(
 
     for k in range(1, n_steps + 1):
         if auto_dt and opts.dt_update_every and k % opts.dt_update_every == 0:
-            dt = stable_time_step(model, new.u, new.intact, m, safety)
+            dt = stable()
         # first half kick with the damping force d1 of v_n, then drift
-        v_n = v[free].copy()
-        g = p_ext[free] - f[free]  # unbalanced force
-        d1 = c * m[free] * v_n
+        v_n = v[mov].copy()
+        g = p_ext[mov] - f[mov]  # unbalanced force
+        d1 = c * m[mov] * v_n
         if alpha:
             d1 += alpha * np.abs(g) * np.sign(v_n)
-        v_half = v_n + 0.5 * dt * (g - d1) / m[free]
-        f_c_old = f[lay.prescribed].copy()
-        u_c_old = u[lay.prescribed].copy()
-        p_old = p_ext[free]
+        v_half = v_n + 0.5 * dt * (g - d1) / m[mov]
+        f_c_old = f[pres_own].copy()
+        u_c_old = u[pres].copy()
+        u_c_own_old = u[pres_own].copy()
+        p_old = p_ext[mov]
         du_free = dt * v_half
-        u[free] += du_free
+        u_start = u.copy() if fr is not None else u
+        u[mov] += du_free
+        if exchange is not None:
+            exchange(u)
         t += dt
         lam = float(path(t))
-        u[lay.prescribed] = lam * values
-        v[lay.prescribed] = (u[lay.prescribed] - u_c_old) / dt
+        u[pres] = lam * values
+        v[pres] = (u[pres] - u_c_old) / dt
         new.load_factor = lam
         p_ext = external(lam)
-        model = grow(model)
-        resp = pair_response(model, new.u, new.intact)
+        if search is not None:
+            model, share, ref = grow(model, share, ref)
+            intact = share.local_pairs(new.intact)
+        resp = pair_response(model, new.u, intact)
         if opts.break_bonds:
-            idx = bonds_to_break(resp.s, model.constants.s_break, new.intact, "all")
-            if idx.size:
+            s_break = model.constants.s_break
+            over = bonds_to_break(resp.s, s_break, intact, "all", owned=share.pair_owned)
+            # whether any process breaks a bond: one reduction a step, the bonds themselves
+            # (every process's, in ascending global ids) only when some break
+            if share.any(over.size > 0):
+                idx, ratio = share.gather_pairs(over, resp.s[over] / s_break[over])
                 if removed is not None:
-                    ratio = resp.s[idx] / model.constants.s_break[idx]
                     removed.extend(
                         (new.step + 1, int(b), lam, float(q)) for b, q in zip(idx, ratio)
                     )
-                new.dissipated += float(resp.bond_energy[idx].sum())
+                new.dissipated += share.pair_total(resp.bond_energy, over)
                 new.intact[idx] = False
+                intact = share.local_pairs(new.intact)
                 broken_since += idx.size
-                new.fragment, new.active = find_fragments(model, new.intact)
+                new.fragment, new.active = find_fragments(ref, new.intact)
                 n_free_frag = int(np.unique(new.fragment[~new.active]).size)
-                resp = pair_response(model, new.u, new.intact)
+                resp = pair_response(model, new.u, intact)
         f = internal_force(model, resp)
-        new.external_work += 0.5 * float(
-            np.dot(f_c_old + f[lay.prescribed], u[lay.prescribed] - u_c_old)
-        ) + 0.5 * float(np.dot(p_old + p_ext[free], du_free))
+        if fr is not None and xi is not None:
+            du = (u - u_start).reshape(-1, model.dim)
+            xi, _ = tangential_step(
+                fr, fi, fj, du, resp.p[fr.pairs], resp.F[fr.pairs], resp.in_contact[fr.pairs], xi
+            )
+            f_fr_new = tangential_force(fr, fi, fj, xi, model.particles.count)
+            new.dissipated += 0.5 * share.dot(f_fr + f_fr_new, du.ravel(), share.dof_owned)
+            f_fr = f_fr_new
+            f = f + f_fr
         # second half kick; the viscous part of d2 is implicit in v_{n+1} (so it never
         # limits dt), the local part uses the sign of v_{n+1/2}
-        g = p_ext[free] - f[free]
+        g = p_ext[mov] - f[mov]
         local = alpha * np.abs(g) * np.sign(v_half) if alpha else 0.0
-        v_new = (v_half + 0.5 * dt * (g - local) / m[free]) / (1.0 + 0.5 * c * dt)
-        d2 = c * m[free] * v_new + local
-        # damping work: each half-kick impulse times the mean velocity across it
+        v_new = (v_half + 0.5 * dt * (g - local) / m[mov]) / (1.0 + 0.5 * c * dt)
+        d2 = c * m[mov] * v_new + local
+        # the step's work of the supports and of the prescribed forces (trapezoidal), and of
+        # damping (each half-kick impulse times the mean velocity across it): one reduction
+        damping = np.dot(d1, v_n + v_half) + np.dot(d2, v_half + v_new) if c or alpha else 0.0
+        work = comm.sums(
+            np.array(
+                [
+                    np.dot(f_c_old + f[pres_own], u[pres_own] - u_c_own_old),
+                    np.dot(p_old + p_ext[mov], du_free),
+                    damping,
+                ]
+            )
+        )
+        new.external_work += 0.5 * float(work[0]) + 0.5 * float(work[1])
         if c or alpha:
-            damped += 0.25 * dt * float(np.dot(d1, v_n + v_half) + np.dot(d2, v_half + v_new))
-        v[free] = v_new
+            damped += 0.25 * dt * float(work[2])
+        v[mov] = v_new
         new.step += 1
         if k % opts.record_every == 0 or k == n_steps:
             record(k)
             broken_since = 0
     new.response = resp
     new.internal_force = f
+    v_out = v.reshape(-1, model.dim)
     return DynamicsResult(
-        new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), model
+        new, v_out, t, float(dt), records, float(damped), model=model, tangential=xi
     )
 
 
@@ -509,6 +613,8 @@ def relax(
         The relaxed state (with ``response`` and ``internal_force`` like a Newton
         solve) and what happened.  Bonds are not broken here.
     """
+    if model.friction is not None:
+        raise ValueError("dynamic relaxation does not take friction; use the explicit run")
     opts = options or RelaxOptions()
     rtol = opts.rtol if tol is None else tol
     max_steps = opts.max_steps if max_steps is None else max_steps

@@ -49,6 +49,7 @@ from .checkpoint import (
     save_checkpoint,
 )
 from .crack import crack_columns
+from .dynamic_run import make_explicit
 from .equilibrium import NewtonReport, make_equilibrium
 from .files import UnusableFileError, read_text
 from .loading import LoadHistoryRunner, StepRecord
@@ -316,9 +317,7 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
 
 
 def _serial_only(setup: Setup, distributed: bool) -> None:
-    if distributed and setup.dynamics is not None:
-        raise RunError("a [dynamics] run is serial only for now; run it without mpirun")
-    if distributed and setup.contact is not None:
+    if distributed and setup.contact is not None:  # implicit or explicit: the pair table grows
         raise RunError("contact.search = true is serial only for now; run it without mpirun")
 
 
@@ -767,9 +766,12 @@ class RunSession:
         def on_solve(rep: NewtonReport) -> None:
             progress.solve(rep.iterations, rep.residuals[-1] if rep.residuals else None)
 
-        eq = make_equilibrium(
-            self.model, s.linear_solver, s.newton, self.comm, self.partition, on_solve
-        )
+        if s.dynamics is not None:  # an explicit run: the share and ghost exchange, no solver
+            eq: Any = make_explicit(self.model, self.comm, self.partition)
+        else:
+            eq = make_equilibrium(
+                self.model, s.linear_solver, s.newton, self.comm, self.partition, on_solve
+            )
         runner = s.make_runner(
             self.targets,
             equilibrium=eq,

@@ -307,6 +307,7 @@ def test_l_panel_outline_equals_the_notched_square_and_an_fe_solution():
         CutCause.NOTCH: 0,
         CutCause.BOUNDARY: 5,
         CutCause.RIGID: 0,
+        CutCause.COHESIONLESS: 0,
         CutCause.CONTACT: 0,
     }
     assert bonds_per_particle(m.particles, pairs).min() >= 5
@@ -372,9 +373,9 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
     path.write_text(text)
     particles, pairs = build_body(parse_case(text))
     counts = pairs.contact_only_by_cause()
-    no_body_cause = (CutCause.NONE, CutCause.RIGID, CutCause.CONTACT)
-    assert all(counts[c] > 0 for c in CutCause if c not in no_body_cause), counts
-    assert counts[CutCause.RIGID] == 0  # no platen
+    others = (CutCause.NONE, CutCause.RIGID, CutCause.COHESIONLESS, CutCause.CONTACT)
+    assert all(counts[c] > 0 for c in CutCause if c not in others), counts
+    assert counts[CutCause.RIGID] == counts[CutCause.COHESIONLESS] == 0  # no platen; bonds
     assert counts[CutCause.CONTACT] == 0  # the contact search adds pairs during a run only
     assert sum(counts.values()) == int((~pairs.bonded).sum())
     x, i, j = particles.positions, pairs.i, pairs.j
@@ -392,6 +393,9 @@ def test_info_counts_contact_only_pairs_by_cause(tmp_path, capsys):
     for cause, count in counts.items():
         if cause is CutCause.RIGID:
             assert "platen" not in out  # shown only with platens
+            continue
+        if cause is CutCause.COHESIONLESS:
+            assert "cohesionless" not in out  # shown only for a granular body
             continue
         if cause is CutCause.CONTACT:
             continue  # added during a run: pldem info shows the case's table

@@ -266,10 +266,13 @@ def test_explicit_resume_is_bit_identical():
 def test_mpirun_refuses_the_search():
     from pldem.session import RunError, _serial_only
 
-    setup = SimpleNamespace(dynamics=None, contact=SearchOptions(0.5))
-    with pytest.raises(RunError, match="contact.search"):
-        _serial_only(setup, True)  # type: ignore[arg-type]
-    _serial_only(setup, False)  # type: ignore[arg-type]
+    for dynamics in (None, object()):  # the implicit and the explicit run alike
+        setup = SimpleNamespace(dynamics=dynamics, contact=SearchOptions(0.5))
+        with pytest.raises(RunError, match="contact.search"):
+            _serial_only(setup, True)  # type: ignore[arg-type]
+        _serial_only(setup, False)  # type: ignore[arg-type]
+    # the explicit run without the search runs under mpirun (tests/test_dynamic_mpi.py)
+    _serial_only(SimpleNamespace(dynamics=object(), contact=None), True)  # type: ignore[arg-type]
 
 
 BLOCKS_CASE = """
@@ -443,3 +446,34 @@ def test_extending_a_model_with_the_many_body_term_books_its_energy_on_every_pai
     e_base = pair_response(base, u, base.pairs.bonded.copy()).energy.sum()
     e_grown = pair_response(grown, u, grown.pairs.bonded.copy()).energy.sum()
     assert e_grown == pytest.approx(e_base, rel=1e-12)  # the far pairs add no energy
+
+
+def test_a_granular_model_s_new_pairs_touch_exactly_like_its_own():
+    # 5e-10 mm beyond touching: within TOUCHING of r_i + r_j, beyond the horizon
+    x = np.array([[0.0, 0.0], [1.0 + 5e-10, 0.0], [5.0, 0.0]])
+    p = Particles(x, np.full(3, 0.5), np.ones(3), "custom", 1.0, 1.0)
+    for closed in (False, True):
+        model = build_model(p, find_pairs(p, 1.0), LAW, [], closed_at_touch=closed)
+        assert model.pairs.count == 0
+        grown = NeighbourList(SearchOptions(0.1), 0).build(model, np.zeros((3, 2)))
+        assert grown.pairs.count == 1 and grown.closed_at_touch is closed
+        direct = build_model(p, grown.pairs, LAW, [], closed_at_touch=closed)
+        for f in direct.constants.__dataclass_fields__:
+            assert np.array_equal(getattr(grown.constants, f), getattr(direct.constants, f)), f
+        assert bool(grown.constants.contact_gap[0] == 0.0) is closed
+
+
+def test_pairs_added_next_to_a_rigid_body_carry_no_friction_spring():
+    from dataclasses import replace
+
+    from pldem.friction import Friction
+
+    model = pushed_blocks(1.0)
+    bonded = np.flatnonzero(model.pairs.bonded)[:3]
+    fr = Friction(bonded.astype(np.int64), np.full(3, 0.5), np.full(3, LAW.K0))
+    model = replace(model, friction=fr)
+    n = model.particles.count
+    grown = extend_model(model, np.array([[0, n - 1], [1, n - 2]]))
+    assert grown.pairs.count == model.pairs.count + 2
+    assert grown.friction is fr  # the same springs, on the same (unmoved) pair indices
+    assert np.all(fr.pairs < model.pairs.count)

@@ -125,12 +125,12 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     for cause, count in pairs.contact_only_by_cause().items():
         if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline or g.bodies) and count == 0:
             continue  # a rectangle/box has no boundary that could cut a bond
-        if cause in (CutCause.RIGID, CutCause.CONTACT) and count == 0:
-            continue  # no platen; the contact search adds its pairs during the run only
+        if cause in (CutCause.RIGID, CutCause.COHESIONLESS, CutCause.CONTACT) and count == 0:
+            continue  # no rigid body; a body with bonds; the contact search adds pairs in a run
         what = (
             boundary
             if cause is CutCause.BOUNDARY
-            else "platen"
+            else "rigid bodies"
             if cause is CutCause.RIGID
             else cause.name.lower()
         )

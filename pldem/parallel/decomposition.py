@@ -38,6 +38,7 @@ from numpy.typing import NDArray
 
 from ..bonds import PairTable
 from ..constraints import DofLayout
+from ..friction import Friction
 from ..loads import restrict_loads
 from ..many_body import restrict_volumetric
 from ..model import Model, PairConstants
@@ -140,7 +141,15 @@ def decompose(
     if model.volumetric is not None:
         volumetric = restrict_volumetric(model.volumetric, particles, complete[particles])
     loads = restrict_loads(model.loads, particles)
-    local = Model(lp, lt, model.law, (), lc, layout, model.contact, volumetric, loads)
+    friction = None
+    if model.friction is not None:  # the local frictional pairs (every one with an owned end)
+        fr = model.friction
+        kept = pair_local[fr.pairs] >= 0
+        friction = Friction(pair_local[fr.pairs[kept]], fr.mu[kept], fr.stiffness[kept])
+    local = Model(
+        lp, lt, model.law, (), lc, layout, model.contact, volumetric, loads,
+        closed_at_touch=model.closed_at_touch, friction=friction,
+    )  # fmt: skip
 
     index, counts = petsc_numbering(model, owner)
     dof_owned = np.zeros(gdofs.size, dtype=bool)
