@@ -14,7 +14,9 @@ adds holes, notches and the body's boundary (:mod:`pldem.boundary`).  The
 search uses ``scipy.spatial.cKDTree``; no O(n^2) loop.
 
 The pair list is fixed for a whole run (quasi-static, small displacements):
-it is the sparsity pattern of the tangent.  Broken bonds flip ``bonded`` to
+it is the sparsity pattern of the tangent; only the contact search of
+:mod:`pldem.contact_search` (``[contact] search = true``) appends new
+contact-only pairs during a run.  Broken bonds flip ``bonded`` to
 false in the *state*, never in this reference table.
 """
 
@@ -51,6 +53,8 @@ class CutCause(IntEnum):
     """It joins the body to a rigid body's wall particle (:mod:`pldem.rigid`): contact only."""
     COHESIONLESS = 6
     """The body is cohesionless (``potential.bonds = false``): every pair is contact only."""
+    CONTACT = 7
+    """Added during the run by the search for new neighbours (:mod:`pldem.contact_search`)."""
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,8 @@ decomposition of the quasi-static run, and a ghost exchange instead of a
 tangent): each rank integrates the particles it owns, takes its ghosts'
 displacements from their owners every step, and reduces every global number;
 the checkpoint holds the global velocity, so a run may be resumed on another
-number of ranks.
+number of ranks.  With ``[contact] search = true`` the neighbour list is checked
+after every step (:mod:`pldem.contact_search`; serial only, ``mpirun`` refuses it).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numpy.typing import NDArray
 
+from .contact_search import SearchOptions
 from .dynamics import DynamicsOptions, dof_masses, integrate, stable_time_step
 from .loading import FractureOptions, LoadHistoryRunner, Removal, StepDiagnostics, StepRecord
 from .model import Model
@@ -284,6 +286,8 @@ class DynamicRunner(LoadHistoryRunner):
         Start state and removals before it (a checkpoint's, global numbering).
     loaded : str, optional
         The loaded constraint set.
+    contact : SearchOptions, optional
+        The contact search for new neighbours, checked after every step (serial only).
     equilibrium : ExplicitSolver, optional
         Where the run is (:func:`make_explicit`); default the whole model on one process.
     """
@@ -297,6 +301,7 @@ class DynamicRunner(LoadHistoryRunner):
         state: State | None = None,
         removals: list[Removal] | None = None,
         loaded: str | None = None,
+        contact: SearchOptions | None = None,
         equilibrium: ExplicitSolver | None = None,
     ) -> None:
         steps = run.record_steps if record_steps is None else record_steps
@@ -309,6 +314,7 @@ class DynamicRunner(LoadHistoryRunner):
             removals=removals,
             equilibrium=explicit,  # type: ignore[arg-type]
             loaded=loaded,
+            contact=contact,
         )
         self.exchange = explicit.exchange
         local = self.model  # this process's particles (the whole model serially)
@@ -330,7 +336,8 @@ class DynamicRunner(LoadHistoryRunner):
     def snapshot(self) -> dict[str, Array]:
         """Velocity [n, dim], damped energy and friction history [k, dim], global (collective).
 
-        The checkpoint's solver arrays.
+        The checkpoint's solver arrays; with the contact search, also its list and
+        the pairs it added.
         """
         out = {
             "dynamics_velocity": self.share.global_u(self.velocity).copy(),
@@ -338,10 +345,14 @@ class DynamicRunner(LoadHistoryRunner):
         }
         if self.tangential is not None:
             out["dynamics_tangential"] = self._global_springs(self.tangential)
+        if self.search is not None:
+            out.update(self.search.snapshot(self.model))
         return out
 
     def restore(self, snapshot: dict[str, Array]) -> None:
         """Continue from :meth:`snapshot`."""
+        if self.search is not None and "contact_pairs" in snapshot:
+            self._adopt(self.search.restore(self.reference, snapshot))
         if "dynamics_velocity" in snapshot:
             v = np.asarray(snapshot["dynamics_velocity"], dtype=float)
             whole = (self.reference.particles.count, self.reference.dim)
@@ -419,8 +430,9 @@ class DynamicRunner(LoadHistoryRunner):
             break_bonds=self.fracture.enabled,
             record_every=MAX_STEPS,  # the chunk's last step only: the records are the runner's
         )
+        if self.search is not None and self.search.build_u is None:
+            self._adopt(self.search.build(self.model, self.state.u))
         self._forces(self.state)
-        pairs = self.reference.pairs
         log.info(
             "explicit dynamics: time step %.6g s, %d steps to %.6g s, a record every %d steps; "
             "density %.6g t/mm^3, viscous damping %.6g 1/s, local damping %.6g; "
@@ -451,10 +463,13 @@ class DynamicRunner(LoadHistoryRunner):
                 velocity=self.velocity,
                 damped=self.damped,
                 removed=removed,
+                search=self.search,
                 tangential=self.tangential,
                 share=self.share,
                 exchange=self.exchange,
             )
+            if res.model is not None and res.model is not self.model:
+                self._adopt(res.model)
             new = res.state
             finite = bool(np.all(np.isfinite(new.u)) and np.all(np.isfinite(res.velocity)))
             if not self.share.comm.all(finite):
@@ -463,6 +478,7 @@ class DynamicRunner(LoadHistoryRunner):
                     f"(time step {run.dt:.3g} s): reduce dynamics.time_step or dynamics.safety"
                 )
                 return
+            pairs = self.reference.pairs  # global bond ids (grown by the contact search)
             self.removals.extend(
                 Removal(step, bond, int(pairs.i[bond]), int(pairs.j[bond]), lf, q)
                 for step, bond, lf, q in removed

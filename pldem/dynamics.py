@@ -62,6 +62,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .assembly import internal_force, pair_blocks, pair_response
+from .contact_search import NeighbourList
 from .fracture import bonds_to_break, find_fragments
 from .friction import tangential_force, tangential_step
 from .loading import loaded_set
@@ -234,6 +235,8 @@ class DynamicsResult:
     dt: float
     records: list[DynamicRecord] = field(default_factory=list)
     damped: float = 0.0
+    model: Model | None = None
+    """The model the run ended with: the one passed, or it grown by the contact search."""
     tangential: Array | None = None
     """The friction springs' history [k, dim] (mm, :mod:`pldem.friction`); None without."""
 
@@ -257,6 +260,7 @@ def integrate(
     callback: Callable[[DynamicRecord], None] | None = None,
     damped: float = 0.0,
     removed: list[tuple[int, int, float, float]] | None = None,
+    search: NeighbourList | None = None,
     tangential: Array | None = None,
     share: Share | None = None,
     exchange: Callable[[Array], None] | None = None,
@@ -287,6 +291,11 @@ def integrate(
     removed : list, optional
         Appended with ``(step, bond, load_factor, s / s_break)`` for every bond removed
         (global bond ids, ascending within a step).
+    search : NeighbourList, optional
+        The contact search for new neighbours (:mod:`pldem.contact_search`): checked
+        after every drift, built when a particle has moved half its margin; the grown
+        model is ``DynamicsResult.model`` and the state's pair arrays grow with it.
+        Serial only (a distributed ``share`` refuses it).
     tangential : ndarray, shape [k, dim], optional
         History of the friction springs of ``model.friction`` (mm) at ``state``
         (default zero: none stretched), when continuing a run (the local springs with
@@ -312,7 +321,9 @@ def integrate(
 
     The Coulomb friction of ``model.friction`` (:mod:`pldem.friction`) adds its
     tangential forces to the internal force; its work (elastic and slip,
-    trapezoidal rule over every DOF) is booked as ``dissipated``.
+    trapezoidal rule over every DOF) is booked as ``dissipated``.  Pairs the
+    contact search adds carry no friction spring (their indices follow the
+    friction pairs'), only the central contact force.
 
     The prescribed forces of ``model.loads`` (:mod:`pldem.loads`) act on the free DOFs at
     the load factor of the path, ``M a = f_ext(lambda) - f_int - f_damp``; their work
@@ -329,6 +340,8 @@ def integrate(
         raise ValueError("integrate: model must be share.model (the local model)")
     if share.distributed and exchange is None:
         raise ValueError("integrate: a distributed share needs a ghost exchange")
+    if share.distributed and search is not None:
+        raise ValueError("the contact search (contact.search) is serial only")
     comm, ref = share.comm, share.reference
     lay = model.layout
     new = state.copy()
@@ -342,6 +355,7 @@ def integrate(
     auto_dt = dt is None
 
     def stable() -> float:
+        assert share is not None  # set above; the contact search rebinds it (serial only)
         own = stable_time_step(model, new.u, share.local_pairs(new.intact), m, safety, mov)
         return -comm.max(-own)  # the smallest over the processes
 
@@ -365,7 +379,23 @@ def integrate(
         f_ext = model.external_force(lam)
         return np.zeros(model.n_dofs) if f_ext is None else f_ext
 
+    def grow(model: Model, share: Share, ref: Model) -> tuple[Model, Share, Model]:
+        """Build the neighbour list if due; the state's pair arrays follow the table."""
+        if search is None or not search.due(new.u):
+            return model, share, ref
+        m_old = model.pairs.count
+        model = search.build(model, new.u)
+        added = model.pairs.count - m_old
+        if not added:
+            return model, share, ref
+        new.intact = np.concatenate([new.intact, np.zeros(added, dtype=bool)])
+        if new.max_elongation is not None:
+            new.max_elongation = np.concatenate([new.max_elongation, np.zeros(added)])
+        share = serial_share(model)  # serial only: the whole (grown) model
+        return model, share, share.reference
+
     p_ext = external(new.load_factor)
+    model, share, ref = grow(model, share, ref)
     intact = share.local_pairs(new.intact)
     resp = pair_response(model, new.u, intact)
     f = internal_force(model, resp)
@@ -385,6 +415,7 @@ def integrate(
     t = 0.0
 
     def record(step: int) -> None:
+        assert share is not None  # set above; the contact search rebinds it (serial only)
         kinetic = 0.5 * comm.sum(float(np.dot(m[mov] * v[mov], v[mov])))
         reaction = 0.0
         if loaded_dofs is not None:
@@ -433,6 +464,9 @@ def integrate(
         v[pres] = (u[pres] - u_c_old) / dt
         new.load_factor = lam
         p_ext = external(lam)
+        if search is not None:
+            model, share, ref = grow(model, share, ref)
+            intact = share.local_pairs(new.intact)
         resp = pair_response(model, new.u, intact)
         if opts.break_bonds:
             s_break = model.constants.s_break
@@ -490,7 +524,10 @@ def integrate(
             broken_since = 0
     new.response = resp
     new.internal_force = f
-    return DynamicsResult(new, v.reshape(-1, model.dim), t, float(dt), records, float(damped), xi)
+    v_out = v.reshape(-1, model.dim)
+    return DynamicsResult(
+        new, v_out, t, float(dt), records, float(damped), model=model, tangential=xi
+    )
 
 
 # -- dynamic relaxation -----------------------------------------------------------------

@@ -53,6 +53,7 @@ from .dynamic_run import make_explicit
 from .equilibrium import NewtonReport, make_equilibrium
 from .files import UnusableFileError, read_text
 from .loading import LoadHistoryRunner, StepRecord
+from .model import Model
 from .outdir import (
     MANIFEST_NAME,
     DirectoryInUseError,
@@ -315,6 +316,11 @@ def _prepare_resume(args: argparse.Namespace, case, outdir: Path, writes: bool) 
     return setup, case, ck, notes
 
 
+def _serial_only(setup: Setup, distributed: bool) -> None:
+    if distributed and setup.contact is not None:  # implicit or explicit: the pair table grows
+        raise RunError("contact.search = true is serial only for now; run it without mpirun")
+
+
 def _key_list(keys: Sequence[str] | None) -> str:
     return ", ".join(keys or ()) or "the load history"
 
@@ -333,7 +339,7 @@ def _extension_keys(text: str, new_case, saved: Path) -> list[str]:
     return keys
 
 
-def _prepare(args: argparse.Namespace, writes: bool) -> Job:
+def _prepare(args: argparse.Namespace, writes: bool, distributed: bool = False) -> Job:
     """Build the job; only with ``writes`` is the output directory locked and prepared.
 
     The directory is locked (:func:`pldem.outdir.lock_directory`) before it is
@@ -357,6 +363,7 @@ def _prepare(args: argparse.Namespace, writes: bool) -> Job:
         lock = _lock(outdir) if writes else None
         try:
             setup, case, ck, notes = _prepare_resume(args, case, outdir, writes)
+            _serial_only(setup, distributed)
         except BaseException:
             if lock is not None:
                 lock.release()
@@ -364,6 +371,7 @@ def _prepare(args: argparse.Namespace, writes: bool) -> Job:
         held = _lock_notes(lock) if lock is not None else ()
         return Job(setup, case, outdir, ck, lock, held + notes)
     setup = build_setup(case)
+    _serial_only(setup, distributed)
     if not writes:
         return Job(setup, case, outdir, None)
     created = _make_directory(outdir)
@@ -391,7 +399,7 @@ def prepare(args: argparse.Namespace, comm: Comm = SERIAL) -> Job:
 
     job, error = None, ""
     try:
-        job = _prepare(args, writes=comm.rank == 0)
+        job = _prepare(args, writes=comm.rank == 0, distributed=True)
     except (CaseError, RunError) as exc:
         error = str(exc)
     errors = comm.gather(error)
@@ -509,7 +517,6 @@ class RunSession:
     ) -> None:
         self.job = job
         self.setup = job.setup
-        self.model = job.setup.model
         self.targets = np.asarray(job.setup.load_factors, dtype=float)
         self.out = job.outdir
         self.comm = comm
@@ -540,6 +547,12 @@ class RunSession:
         )
         self.t0 = time.perf_counter()
         self._step_started = self.t0
+
+    @property
+    def model(self) -> Model:
+        """The whole model: the case's, or the runner's once the contact search grew its table."""
+        runner = getattr(self, "runner", None)
+        return self.setup.model if runner is None else runner.reference
 
     # -- bookkeeping ----------------------------------------------------------
     def next_target(self, load_factor: float) -> int:

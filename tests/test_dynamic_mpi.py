@@ -214,3 +214,20 @@ def test_interrupted_and_killed_runs_resume_to_the_serial_run(tmp_path):
         assert p.returncode == 0, p.stdout + p.stderr
         assert_serial_history(serial, directory)
         assert_same_trajectory(serial, directory)
+
+
+@pytest.mark.parametrize("explicit", [True, False])
+def test_the_contact_search_is_refused_on_two_ranks_in_one_line(tmp_path, explicit):
+    # the explicit run runs under mpirun now, but not with the contact search (serial only)
+    case = small_case(tmp_path)
+    text = case.read_text()
+    if not explicit:  # the same plate, quasi-static
+        text = text[: text.index("\n[dynamics]")] + text[text.index("\n[output]") :]
+    case.write_text(text + "\n[contact]\nsearch = true\n")
+    out = tmp_path / "out"
+    p = pldem_run(2, str(case), "-o", str(out))
+    assert p.returncode == 2, p.stdout + p.stderr
+    errors = [line for line in p.stderr.splitlines() if line.startswith("pldem: error:")]
+    assert len(errors) == 1 and "contact.search = true is serial only" in errors[0], p.stderr
+    assert "Traceback" not in p.stderr
+    assert not out.exists()  # nothing written

@@ -125,8 +125,8 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     for cause, count in pairs.contact_only_by_cause().items():
         if cause is CutCause.BOUNDARY and not (g.mesh_path or g.outline or g.bodies) and count == 0:
             continue  # a rectangle/box has no boundary that could cut a bond
-        if cause in (CutCause.RIGID, CutCause.COHESIONLESS) and count == 0:
-            continue  # no rigid body; a body with bonds
+        if cause in (CutCause.RIGID, CutCause.COHESIONLESS, CutCause.CONTACT) and count == 0:
+            continue  # no rigid body; a body with bonds; the contact search adds pairs in a run
         what = (
             boundary
             if cause is CutCause.BOUNDARY
@@ -139,6 +139,10 @@ def describe(case: Case, setup: Setup, console: Console) -> None:
     t.add_row(
         "horizon", f"{cal.horizon:g} mean radii = {cal.horizon * parts.spacing / 2:g} {length}"
     )
+    if setup.contact is not None:  # [contact] search = true
+        skin = setup.contact.skin
+        rule = f"skin {skin:g} {length}, rebuilt per {skin / 2:g} {length} moved"
+        t.add_row("contact search", rule)
     t.add_row("DOFs", f"{model.n_dofs}")
     t.add_row("  free", f"{model.layout.free.size}")
     t.add_row("  prescribed", f"{model.layout.prescribed.size}")
