@@ -847,6 +847,43 @@ def fracture_properties(
     )
 
 
+def plane_traction(cal: Calibration, openings: ArrayLike, axis: int | None = None) -> Array:
+    """Traction (MPa) across one lattice plane opened rigidly by ``openings`` (mm), [w].
+
+    The macroscopic softening law a plane of bonds gives (docs/model.md section 4,
+    "Which macroscopic law"): opening the plane normal to ``axis`` by ``w`` with
+    the lattice on either side rigid stretches each crossing bond by ``w |p.N|``,
+    so the traction is ``sum_b F_b(w |p_b.N|) |p_b.N| |d_b.N| / (2V)`` over the
+    offsets ``d_b`` of a bulk site (each bond counted once), every bond on its
+    envelope.  Its integral to complete separation is the calibrated ``G_f``.
+
+    Parameters
+    ----------
+    cal : Calibration
+        A lattice calibration (lattice sums), with or without softening.
+    openings : array_like, shape [w]
+        Openings ``w >= 0`` (mm).
+    axis : int, optional
+        Normal of the plane; default ``cal.axis``.
+    """
+    axis = cal.axis if axis is None else axis
+    offsets = neighbour_offsets(cal.arrangement, cal.spacing, cal.horizon)
+    volume = site_volume(cal.arrangement, cal.spacing, cal.thickness)
+    normal = np.abs(offsets @ _unit_normal(offsets.shape[1], axis))  # |d.N| (mm)
+    crossing = normal > 0.0
+    L = np.linalg.norm(offsets[crossing], axis=1)
+    cos = normal[crossing] / L
+    R = L * cal.critical_strain / (peak_ratio(cal.n) - 1.0)
+    w = np.asarray(openings, dtype=float).reshape(-1)
+    stretch = w[:, None] * cos[None, :]  # [w, b] bond elongations s - R (mm)
+    Rb = np.broadcast_to(R, stretch.shape)
+    F, _, _ = cohesive_response(
+        (Rb + stretch).ravel(), Rb.ravel(), cal.K0, cal.n, cal.softening, cal.tail,
+        None, stretch.ravel(),
+    )  # fmt: skip
+    return F.reshape(stretch.shape) @ (cos * normal[crossing]) / (2.0 * volume)
+
+
 def calibrate_fracture_energy(
     youngs_modulus: float,
     fracture_energy: float,
@@ -1007,7 +1044,7 @@ def calibrate_softening(
         G_f (N/mm).
     arrangement, spacing, horizon, n, thickness, axis
         As in :func:`calibrate`.
-    softening : {"linear", "exponential", "lennard_jones"}
+    softening : {"linear", "exponential", "lennard_jones", "bilinear", "bilinear_fib"}
         Shape of the branch past the peak (:data:`pldem.pair_laws.SOFTENING_SHAPES`).
     check_final_strain : bool
         Refuse bonds that would stretch past :data:`MAX_FINAL_STRAIN` before breaking.

@@ -225,13 +225,16 @@ class Potential(Options):
     )
     softening: str = option(
         "linear",
-        String(("linear", "exponential", "lennard_jones")),
+        String(("linear", "exponential", "lennard_jones", "bilinear", "bilinear_fib")),
         "",
         "branch past the peak, only with both `tensile_strength` and `fracture_energy`: linear "
         "to zero force at s_f; exponential (5 decay lengths between s_d and s_f, shifted to "
         "zero force at s_f: twice the initial slope of the linear branch of the same work, "
-        "closer to concrete's softening); or Eq. 11 itself cut at s_f (it carries at most "
-        "6.25 x the work to the peak for n = 2, so only coarse spacings)",
+        "closer to concrete's softening); Eq. 11 itself cut at s_f (it carries at most "
+        "6.25 x the work to the peak for n = 2, so only coarse spacings); bilinear (Petersson's "
+        "law of concrete: a kink at a third of the peak force, 2/9 of the way from s_d to s_f); "
+        "or bilinear_fib (fib Model Code 2010: a kink at a fifth of the peak force, a fifth of "
+        "the way)",
     )
     many_body: bool = option(
         False,

@@ -8,8 +8,9 @@ Contract
   ``"all"`` of them, or the ``"critical"`` one (largest ``s / s_break``)
   together with those within ``batch_tolerance`` of it.
 * :func:`spent_bonds` are softened bonds past ``s_f`` of a law whose force is
-  zero there (``"linear"``, ``"exponential"``): removing them changes no force,
-  so they go all at once without re-equilibration.
+  zero there (``pldem.pair_laws.ZERO_FORCE_BRANCHES``: linear, exponential,
+  bilinear): removing them changes no force, so they go all at once without
+  re-equilibration.
 * :func:`update_damage` raises the damage history of the softening bonds to
   the converged state and books the energy it dissipates.
 * :func:`find_fragments` labels connected components of the intact-bond graph
@@ -29,20 +30,20 @@ from scipy.sparse.csgraph import connected_components
 
 from .assembly import PairResponse, bond_law
 from .model import Model
-from .pair_laws import peak_ratio
+from .pair_laws import ZERO_FORCE_BRANCHES, peak_ratio
 from .share import SERIAL, Comm
 
 STRATEGIES = ("all", "critical")
 
 
 def spent_bonds(model: Model, resp: PairResponse, intact: NDArray[np.bool_]) -> NDArray[np.int64]:
-    """Intact bonds past ``s_f`` whose law has no force left there (linear, exponential).
+    """Intact bonds past ``s_f`` whose law has no force left there (``ZERO_FORCE_BRANCHES``).
 
     Their force and stiffness are exactly zero, so breaking them leaves the
     equilibrium unchanged (their stored energy, zero once the damage history
     has reached them, goes to ``dissipated``).  Empty for other laws.
     """
-    if model.law.softening not in ("linear", "exponential"):
+    if model.law.softening not in ZERO_FORCE_BRANCHES:
         return np.zeros(0, dtype=np.int64)
     return np.flatnonzero(intact & (resp.s >= model.constants.s_break))
 

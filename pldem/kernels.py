@@ -79,6 +79,19 @@ def _envelope(xx, Rk, K0, n, xd, Fd, Wd, shape, tail):
         if xx - xd < tail:
             return Fd * (ex - floor) / norm, -Fd * ex / (ell * norm * Rk), W
         return 0.0, 0.0, W
+    if shape == 4 or shape == 5:  # bilinear: Petersson's, fib Model Code 2010 (BILINEAR_KINKS)
+        g1, r1 = (1.0 / 3.0, 2.0 / 9.0) if shape == 4 else (0.2, 0.2)
+        y1 = r1 * tail
+        y = min(xx - xd, tail)
+        if y < y1:
+            G = y - 0.5 * (1.0 - g1) * y * y / y1
+            return Fd * (1.0 - (1.0 - g1) * y / y1), -Fd * (1.0 - g1) / (y1 * Rk), Wd + Fd * Rk * G
+        z = y - y1
+        G = 0.5 * (1.0 + g1) * y1 + g1 * z - 0.5 * g1 * z * z / (tail - y1)
+        if xx - xd < tail:
+            F = Fd * g1 * (tail - y) / (tail - y1)
+            return F, -Fd * g1 / ((tail - y1) * Rk), Wd + Fd * Rk * G
+        return 0.0, 0.0, Wd + Fd * Rk * G
     # Eq. 11 itself (shape 2)
     sk = Rk * (1.0 + xx)
     q = (Rk / sk) ** n

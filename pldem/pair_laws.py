@@ -30,6 +30,9 @@ tail length ``tau = (s_f - s_d)/R``::
       "exponential":    g = (exp(-b y/tau) - exp(-b)) / (1 - exp(-b)),  b = 5
                                                          (shifted to zero force at s_f)
       "lennard_jones":  g = F_LJ(s)/F_d                  (Eq. 11 itself, cut at s_f)
+      "bilinear":       g = 1 - (1 - g1) y/y1  (y < y1),  g1 (tau - y)/(tau - y1) after,
+                        g1 = 1/3, y1 = 2/9 tau            (Petersson's law for concrete)
+      "bilinear_fib":   the same with g1 = 1/5, y1 = tau/5 (fib Model Code 2010)
 
 Irreversible bonds (damage) unload towards the stress-free point ``s = R``:
 with the largest stretch ``kappa`` reached (``x`` units, at least ``x_d``) the
@@ -189,15 +192,26 @@ def contact_stiffness(s: ArrayLike, s_contact: ArrayLike, c: ArrayLike, n: float
     return np.where(s < sc, n * c * ss ** (-n - 1.0), 0.0)
 
 
-SOFTENING_SHAPES = ("none", "linear", "lennard_jones", "exponential")
+SOFTENING_SHAPES = ("none", "linear", "lennard_jones", "exponential", "bilinear", "bilinear_fib")
 """Post-peak branches: ``"none"`` breaks at ``s_d`` (the paper's brittle rule);
 ``"linear"`` falls linearly to zero force at ``s_f``; ``"lennard_jones"`` is
 Eq. 11 itself up to ``s_f``, where the bond breaks with the force it has left;
 ``"exponential"`` decays like ``exp(-5 y / tau)``, shifted to reach zero at ``s_f``
-(twice the initial slope of the linear branch of the same work)."""
+(twice the initial slope of the linear branch of the same work); ``"bilinear"`` is
+Petersson's bilinear softening law of concrete in the bond's units and
+``"bilinear_fib"`` that of the fib Model Code 2010 (:data:`BILINEAR_KINKS`)."""
 EXPONENTIAL_DECAYS = 5.0
 """``b``: decay lengths of the exponential branch between ``s_d`` and ``s_f``
 (``exp(-5) = 0.7 %`` of the peak force is taken off by the shift to zero at ``s_f``)."""
+BILINEAR_KINKS = {"bilinear": (1.0 / 3.0, 2.0 / 9.0), "bilinear_fib": (0.2, 0.2)}
+"""``(g1, y1 / tau)``: force over the peak force at the kink and where it lies.
+
+Petersson (1981): ``sigma = f_t/3`` at ``w1 = 0.8 G_f/f_t``, zero at ``w_c = 3.6
+G_f/f_t`` (``w1/w_c = 2/9``); fib Model Code 2010: ``0.2 f_t`` at ``G_f/f_t``,
+zero at ``5 G_f/f_t``.  Both enclose ``G_f``: the area ``(1 + g1) y1/2 + g1 (tau -
+y1)/2`` is ``tau/3.6`` and ``tau/5``, the laws' ``G_f / (f_t w_c)``."""
+ZERO_FORCE_BRANCHES = ("linear", "exponential", "bilinear", "bilinear_fib")
+"""Branches that end at zero force at ``s_f`` (a bond breaks there without a force drop)."""
 
 
 def tail_area_coefficient(softening: str) -> float:
@@ -207,6 +221,9 @@ def tail_area_coefficient(softening: str) -> float:
     if softening == "exponential":
         b = EXPONENTIAL_DECAYS
         return float(1.0 / b - np.exp(-b) / (1.0 - np.exp(-b)))
+    if softening in BILINEAR_KINKS:
+        g1, r1 = BILINEAR_KINKS[softening]
+        return 0.5 * ((1.0 + g1) * r1 + g1 * (1.0 - r1))
     raise ValueError(f"no tail area for softening {softening!r}")
 
 
@@ -235,15 +252,16 @@ def work_ratio(softening: str, tail: float, n: float) -> float:
     """Work of a bond to ``s_f`` over its work to ``s_d``: ``W(s_f) / W(s_d)`` (>= 1).
 
     ``"linear"``: ``1 + F_d tau R / (2 W_d) = 1 + (2n+1)^2 f_d tau``;
-    ``"exponential"``: ``1 + 2 (2n+1)^2 f_d tau c`` with ``c`` the branch's
-    area over ``tau`` (:func:`tail_area_coefficient`, 0.193);
+    ``"exponential"``, ``"bilinear"``, ``"bilinear_fib"``: ``1 + 2 (2n+1)^2 f_d tau c``
+    with ``c`` the branch's area over ``tau`` (:func:`tail_area_coefficient`, 0.193,
+    1/3.6 and 1/5);
     ``"lennard_jones"``: ``(1 - (R/s_f)^n)^2 (2n+1)^2 / n^2``, which tends to
     ``(2n+1)^2 / n^2`` (6.25 for ``n = 2``) as ``s_f`` goes to infinity;
     ``"none"``: 1.
     """
     if softening == "none":
         return 1.0
-    if softening in ("linear", "exponential"):
+    if softening in ZERO_FORCE_BRANCHES:
         c = tail_area_coefficient(softening)
         return 1.0 + peak_force_coefficient(n) * tail * c / peak_work_coefficient(n)
     if softening == "lennard_jones":
@@ -260,7 +278,7 @@ def tail_for_work_ratio(softening: str, ratio: float, n: float) -> float:
     """
     if ratio <= 1.0:
         return 0.0
-    if softening in ("linear", "exponential"):
+    if softening in ZERO_FORCE_BRANCHES:
         c = tail_area_coefficient(softening)
         return (ratio - 1.0) * peak_work_coefficient(n) / (c * peak_force_coefficient(n))
     if softening == "lennard_jones":
@@ -298,6 +316,20 @@ def _envelope(
         dg = np.where(inside, -ex / (ell * norm), 0.0)
         G = (ell * (1.0 - ex) - yy * floor) / norm
         return Fd * g, Fd * dg / R, Wd + Fd * R * G
+    if softening in BILINEAR_KINKS:
+        g1, r1 = BILINEAR_KINKS[softening]
+        y1 = r1 * tail
+        yy = np.minimum(y, tail)
+        first = yy < y1
+        z = yy - y1  # along the second segment
+        g = np.where(first, 1.0 - (1.0 - g1) * yy / y1, g1 * (tail - yy) / (tail - y1))
+        dg = np.where(first, -(1.0 - g1) / y1, -g1 / (tail - y1))
+        G = np.where(
+            first,
+            yy - 0.5 * (1.0 - g1) * yy * yy / y1,
+            0.5 * (1.0 + g1) * y1 + g1 * z - 0.5 * g1 * z * z / (tail - y1),
+        )
+        return Fd * np.where(inside, g, 0.0), Fd * np.where(inside, dg, 0.0) / R, Wd + Fd * R * G
     return lj_response(R * (1.0 + x), R, K0, n)
 
 
@@ -381,7 +413,7 @@ def dilatation_force(
 
     Arguments as in :func:`cohesive_response`.  Eq. 11 up to the peak ``s_d``,
     where its stiffness is zero.  A branch that
-    ends at zero force at ``s_f`` (``"linear"``, ``"exponential"``) is followed
+    ends at zero force at ``s_f`` (:data:`ZERO_FORCE_BRANCHES`) is followed
     by a smooth step down, ``F_d (1 - 3 u^2 + 2 u^3)`` with ``u = (s - s_d) /
     (s_f - s_d)``, zero past ``s_f``; Eq. 11 itself otherwise (``"none"``,
     ``"lennard_jones"``).  Units N, N/mm, N/mm^2.
@@ -400,7 +432,7 @@ def dilatation_force(
     R = np.broadcast_to(np.asarray(R, dtype=float), s.shape)
     F, K, _ = lj_response(s, R, K0, n, None if stretch is None else np.asarray(stretch, float))
     dK = lj_stiffness_derivative(s, R, K0, n)
-    if softening not in ("linear", "exponential"):
+    if softening not in ZERO_FORCE_BRANCHES:
         return F, K, dK
     x = (s - R if stretch is None else np.asarray(stretch, dtype=float)) / R
     u = np.clip((x - (peak_ratio(n) - 1.0)) / tail, 0.0, 1.0)

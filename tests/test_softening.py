@@ -6,6 +6,8 @@ force at s_f, and damage (unloading towards the stress-free point).  The calibra
 G_f, at any spacing the law can honour.
 """
 
+import functools
+
 import numpy as np
 import pytest
 from scipy.optimize import brentq, minimize_scalar
@@ -26,13 +28,15 @@ from pldem.calibration import (
     calibrate_softening,
     fracture_properties,
     neighbour_offsets,
+    plane_traction,
     site_volume,
     uniaxial_peak_ratio,
 )
 from pldem.fracture import update_damage
 from pldem.stress import particle_stress
 
-SHAPES = ("linear", "exponential", "lennard_jones")
+SHAPES = ("linear", "exponential", "lennard_jones", "bilinear", "bilinear_fib")
+ZERO_FORCE = ("linear", "exponential", "bilinear", "bilinear_fib")  # end at zero force at s_f
 CONCRETE = (30000.0, 3.33, 0.124)  # Petersson's E (MPa), f_t (MPa), G_f (N/mm)
 XD = pl.peak_ratio(2.0) - 1.0
 
@@ -49,6 +53,8 @@ def test_force_is_the_energy_slope_and_stiffness_the_force_slope(shape, kappa):
     K0, R, tail = 1000.0, 1e-3, 4.0
     x = np.linspace(-0.2, 8.0, 3001)
     kinks = [XD, XD + tail] + ([kappa] if kappa is not None else [])
+    if shape in pl.BILINEAR_KINKS:  # and the kink of the bilinear branches
+        kinks.append(XD + pl.BILINEAR_KINKS[shape][1] * tail)
     x = x[np.all(np.abs(x[:, None] - np.array(kinks)[None, :]) > 1e-3, axis=1)]
     s = R * (1.0 + x)
     hist = None if kappa is None else np.full(s.shape, kappa * R)
@@ -66,7 +72,7 @@ def test_force_is_the_energy_slope_and_stiffness_the_force_slope(shape, kappa):
         np.testing.assert_allclose(W[below], W_lj, rtol=1e-12, atol=1e-18)
 
 
-@pytest.mark.parametrize("shape", ["linear", "exponential"])
+@pytest.mark.parametrize("shape", ZERO_FORCE)
 def test_branch_falls_to_zero_force_at_s_f(shape):
     K0, R, tail = 1000.0, 1e-3, 4.0
     s = R * (1.0 + np.array([XD, XD + 0.5 * tail, XD + tail * (1 - 1e-12), XD + tail, 2 * tail]))
@@ -83,6 +89,25 @@ def test_branch_falls_to_zero_force_at_s_f(shape):
         _, K_lin, _ = pl.cohesive_response(s[:1], R, K0, 2.0, "linear", tail_same_work)
         b, c = pl.EXPONENTIAL_DECAYS, pl.tail_area_coefficient(shape)
         assert K[0] / K_lin[0] == pytest.approx(2 * b * c / (1 - np.exp(-b)), rel=1e-9)
+
+
+@pytest.mark.parametrize(("shape", "kink", "w_kink", "w_c"), [
+    ("bilinear", 1.0 / 3.0, 0.8, 3.6),  # Petersson: f_t/3 at 0.8 G_f/f_t, zero at 3.6 G_f/f_t
+    ("bilinear_fib", 0.2, 1.0, 5.0),  # fib Model Code 2010: 0.2 f_t at G_f/f_t, zero at 5
+])  # fmt: skip
+def test_bilinear_branch_is_the_published_law_in_bond_units(shape, kink, w_kink, w_c):
+    """Past s_d the bond's force over its peak force is the published bilinear law, with
+    F_d for f_t and the tail for w_c: the kink at (w1/w_c) tau, the two straight
+    segments, and the area under it G_f / (f_t w_c) tau (the work the calibration uses)."""
+    K0, R, tail = 1000.0, 1e-3, 4.0
+    Fd = pl.peak_force_coefficient(2.0) * K0 * R
+    y = np.linspace(0.0, tail, 3601)
+    F, _, W = pl.cohesive_response(R * (1.0 + XD + y), R, K0, 2.0, shape, tail)
+    published = np.interp(y / tail * w_c, [0.0, w_kink, w_c], [1.0, kink, 0.0])
+    np.testing.assert_allclose(F / Fd, published, rtol=0, atol=1e-12)
+    area = (W[-1] - W[0]) / (Fd * R * tail)
+    assert area == pytest.approx(1.0 / w_c, rel=1e-12) == pl.tail_area_coefficient(shape)
+    assert pl.work_ratio(shape, tail, 2.0) == pytest.approx(W[-1] / W[0], rel=1e-12)
 
 
 @pytest.mark.parametrize("shape", SHAPES)
@@ -108,7 +133,7 @@ def test_damaged_bond_unloads_towards_the_stress_free_point(shape):
     assert F_env[1] > F_env[0]  # reversible: a closing softened bond regains force
 
 
-@pytest.mark.parametrize("shape", ["linear", "exponential"])
+@pytest.mark.parametrize("shape", ZERO_FORCE)
 def test_damage_update_books_the_drop_to_the_stored_energy(shape):
     """At a converged state the history rises to the stretch, the incremental potential
     becomes the stored energy (1 - d) Phi_e, and the difference is dissipated."""
@@ -138,7 +163,7 @@ def test_damage_update_books_the_drop_to_the_stored_energy(shape):
 
 
 # -- system level: tangent and compiled twin ------------------------------------------------
-def _damaged_state(arrangement="square", shape="linear", seed=3):
+def _damaged_state(arrangement="square", shape="linear", seed=3, scale=0.03):
     upper = (4.0, 3.0) if arrangement in ("square", "triangular") else (2.0, 2.0, 2.0)
     particles = lattice_box(arrangement, tuple(0.0 for _ in upper), upper, 1.0)
     law = _law(shape, tail=4.0)
@@ -146,7 +171,7 @@ def _damaged_state(arrangement="square", shape="linear", seed=3):
     model = build_model(particles, pairs, law, [])
     rng = np.random.default_rng(seed)
     R = model.constants.R
-    u = rng.normal(scale=0.03, size=particles.positions.shape)  # strains ~0.05: past s_d
+    u = rng.normal(scale=scale, size=particles.positions.shape)  # strains ~0.05: past s_d
     intact = pairs.bonded.copy()
     intact[rng.random(intact.size) < 0.1] = False
     e = pair_response(model, u, intact, False).s - R
@@ -162,6 +187,30 @@ def test_softening_tangent_matches_finite_differences(arrangement, shape):
     resp = pair_response(model, u, intact, False, hist)
     e = resp.s - model.constants.R
     assert np.any(resp.K[intact] < 0) and np.any(intact & (hist > e) & (e > XD * model.constants.R))
+    A = TangentPattern(model).assemble(pair_blocks(resp)).toarray()
+    n, h = model.n_dofs, 1e-7
+    fd = np.empty((n, n))
+    for k in range(n):
+        d = np.zeros(n)
+        d[k] = h
+        fp = internal_force(model, pair_response(model, u + d.reshape(u.shape), intact, True, hist))
+        fm = internal_force(model, pair_response(model, u - d.reshape(u.shape), intact, True, hist))
+        fd[:, k] = (fp - fm) / (2 * h)
+    assert np.linalg.norm(A - fd) / np.linalg.norm(fd) < 1e-6
+
+
+@pytest.mark.parametrize("shape", ["bilinear", "bilinear_fib"])
+def test_bilinear_tangent_matches_finite_differences_on_both_segments(shape):
+    """Bonds stretched far enough that loading bonds lie on each segment of the bilinear
+    branch: the assembled tangent is the force's derivative on both."""
+    model, u, intact, hist = _damaged_state("square", shape, seed=5, scale=0.25)
+    resp = pair_response(model, u, intact, False, hist)
+    R = model.constants.R
+    y = (resp.s - R) / R - XD  # past the peak (bond units)
+    y1 = pl.BILINEAR_KINKS[shape][1] * 4.0
+    loading = intact & (hist <= resp.s - R)
+    for lo, hi in ((0.0, y1), (y1, 4.0)):  # the first segment, the second
+        assert np.count_nonzero(loading & (y > lo) & (y < hi)) >= 3
     A = TangentPattern(model).assemble(pair_blocks(resp)).toarray()
     n, h = model.n_dofs, 1e-7
     fd = np.empty((n, n))
@@ -194,7 +243,7 @@ def test_compiled_softening_law_matches_numpy(monkeypatch, shape, irreversible):
 
 
 # -- calibration ----------------------------------------------------------------------------
-@pytest.mark.parametrize("shape", ["linear", "exponential"])
+@pytest.mark.parametrize("shape", ZERO_FORCE)
 @pytest.mark.parametrize("spacing", [1.0, 2.5, 10.0])
 def test_calibration_honours_both_strength_and_fracture_energy(shape, spacing):
     E, ft, Gf = CONCRETE
@@ -219,6 +268,9 @@ def test_calibration_honours_both_strength_and_fracture_energy(shape, spacing):
         ("exponential", 2.0e5, None),
         ("exponential", 2.0e4, 0.18),  # with the many-body term of Eq. 8
         ("linear", 2.0e4, 0.4),
+        ("bilinear", 2.0e4, None),
+        ("bilinear", 2.0e5, None),
+        ("bilinear_fib", 2.0e4, None),
     ],
 )
 def test_uniform_lattice_fails_at_ft(shape, E, poisson):
@@ -262,6 +314,48 @@ def test_uniform_lattice_fails_at_ft(shape, E, poisson):
     assert peak.x > 1.05 * ec  # the first bonds peak (and soften) before the lattice does
 
 
+@functools.cache
+def _plane_law(branch, spacing):
+    """Petersson's concrete on the square lattice: the plane's law past its peak, with the
+    largest slope increase over 0.1 G_f / f_t on either side between 0.3 and 3 G_f / f_t.
+
+    Returns the area under the law (N/mm), its peak over f_t, and the opening past the
+    peak (G_f / f_t), traction (f_t) and size of that slope increase."""
+    E, ft, Gf = CONCRETE
+    unit = Gf / ft  # mm
+    w = np.linspace(0.0, 12.0 * unit, 12001)
+    cal = calibrate_softening(E, ft, Gf, "square", spacing, 5.0, 2.0, 50.0, 0, branch)
+    T = plane_traction(cal, w) / ft
+    k = int(np.argmax(T))
+    x = (w - w[k]) / unit
+    h = 100  # 0.1 G_f / f_t
+    j = np.arange(k + h, w.size - h)
+    jump = (T[j + h] - 2.0 * T[j] + T[j - h]) / (x[h] - x[0])  # slope increase
+    jump[(x[j] < 0.3) | (x[j] > 3.0)] = -np.inf  # past the peak's own rounding
+    q = j[int(np.argmax(jump))]
+    return np.trapezoid(T, w) * ft, T[k], x[q], T[q], float(jump.max())
+
+
+@pytest.mark.parametrize(("shape", "kink", "w_kink"), [("bilinear", 1 / 3, 0.8),
+                                                     ("bilinear_fib", 0.2, 1.0)])  # fmt: skip
+@pytest.mark.parametrize("spacing", [2.5, 10.0])
+def test_plane_of_bilinear_bonds_gives_a_bilinear_law(shape, kink, w_kink, spacing):
+    """A plane of the square lattice opened rigidly (docs/model.md, "Which macroscopic law"):
+    its traction-opening law encloses G_f, peaks 5-10 % above f_t (no lateral
+    contraction) and has one sharp kink where the bond families' kinks pile up, 0.03-0.07
+    of the peak above the published law's kink stress and at 0.7-1 times its opening past
+    the peak.  The exponential branch's plane has no such kink (its slope changes
+    gradually) and the linear one's lies near zero traction."""
+    area, peak, x_kink, T_kink, jump = _plane_law(shape, spacing)
+    assert area == pytest.approx(CONCRETE[2], rel=1e-4)
+    assert 1.05 < peak < 1.10
+    assert kink + 0.03 < T_kink / peak < kink + 0.07 and 0.7 < x_kink / w_kink < 1.0
+    assert jump > 0.4  # Petersson's law's: 0.71 (slope -0.83 then -0.12)
+    for other in ("exponential", "linear"):
+        _, _, _, T_other, jump_other = _plane_law(other, spacing)
+        assert jump_other < 0.2 or T_other < 0.1
+
+
 @pytest.mark.parametrize(
     ("args", "needle", "works"),
     [
@@ -284,7 +378,7 @@ def test_impossible_combination_is_refused_naming_a_spacing_that_works(args, nee
 
 
 # -- runs -----------------------------------------------------------------------------------
-@pytest.mark.parametrize("shape", ["linear", "exponential"])
+@pytest.mark.parametrize("shape", ZERO_FORCE)
 def test_single_bond_work_to_s_f_equals_the_calibrated_value(shape):
     """Two particles pulled apart through the runner: everything done on the bond to s_f is
     dissipated, and it is the work the calibration assigns to a bond of that length."""
@@ -343,8 +437,13 @@ def _dent(
     return model, cal
 
 
-@pytest.mark.parametrize("spacing", [1.0, 0.8, 0.625, 0.5])
-def test_strip_in_tension_dissipates_gf_per_crack_area(spacing):
+@pytest.mark.parametrize(
+    ("spacing", "shape"),
+    [(a, "exponential") for a in (1.0, 0.8, 0.625, 0.5)]
+    + [(a, "bilinear") for a in (0.8, 0.625, 0.5)]
+    + [(a, "bilinear_fib") for a in (0.625, 0.5)],
+)
+def test_strip_in_tension_dissipates_gf_per_crack_area(spacing, shape):
     """A double-edge-notched strip (l_ch = 10 mm, ligament 20 mm, so the crack stays in the
     notch plane) pulled to complete separation under displacement control dissipates G_f
     per unit ligament area within 2 %.  It snaps (the load path needs a path-following
@@ -352,8 +451,11 @@ def test_strip_in_tension_dissipates_gf_per_crack_area(spacing):
     The spacings divide the ligament, so each bond family crosses it exactly
     ``ligament / spacing`` times per row pair.  At 0.25 mm
     (tail 7.5 R) the excess grows to 3.5-5 %: bonds beside the plane soften before the
-    crack localises (docs/model.md, "Where the energy goes")."""
-    model, cal = _dent(spacing, rows=6)
+    crack localises (docs/model.md, "Where the energy goes").  The bilinear branches do
+    the same from 0.8 mm (Petersson's) and 0.625 mm (fib's) down; at 1 mm (tails 0.66
+    and 0.92 R) they dissipate 3.1 and 9.2 % more, and fib's 7.0 % more at 0.8 mm (tail
+    1.4 R): a short tail whose first segment drops steeply to a low kink."""
+    model, cal = _dent(spacing, rows=6, shape=shape)
     final = 4.0 * cal.final_strain * 2.5 * spacing  # past s_f of the longest crossing bond
     runner = LoadHistoryRunner(model, np.linspace(0, final, 301)[1:], "cholmod")
     hist = runner.run()

@@ -95,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--softening",
         default="linear",
-        help="branch past the peak with both --ft and --Gc: linear | exponential | lennard_jones",
+        help="branch past the peak with both --ft and --Gc: linear | exponential | "
+        "lennard_jones | bilinear | bilinear_fib",
     )
     p.add_argument("--thickness", type=float, default=1.0, help="2D plate thickness (mm)")
     p.add_argument("--nu", type=float, help="desired Poisson ratio (checked, not fitted)")
