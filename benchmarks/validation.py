@@ -138,7 +138,7 @@ def figures(out: Path, branches: list[str], images: Path) -> None:
         if case == "panel" and MEASURED.exists():
             dm, Fm = np.loadtxt(MEASURED, delimiter=",", skiprows=1).T
             ax.plot(dm, Fm, "-", lw=2.4, color="0.3", label="measured (Winkler 2001, series A)")
-        styles = {"exponential": "-", "linear": "--"}
+        styles = {"exponential": "-", "linear": "--", "bilinear": "-.", "bilinear_fib": ":"}
         colors = {10.0: "tab:orange", 5.0: "tab:blue", 2.5: "tab:green"}
         for softening in branches:
             for a in SPACINGS:

@@ -319,8 +319,9 @@ def _plane_law(branch, spacing):
     """Petersson's concrete on the square lattice: the plane's law past its peak, with the
     largest slope increase over 0.1 G_f / f_t on either side between 0.3 and 3 G_f / f_t.
 
-    Returns the area under the law (N/mm), its peak over f_t, and the opening past the
-    peak (G_f / f_t), traction (f_t) and size of that slope increase."""
+    Returns the area under the law (N/mm), its peak over f_t, the opening past the
+    peak (G_f / f_t), traction (f_t) and size of that slope increase, and the opening
+    past the peak where the traction reaches zero (G_f / f_t)."""
     E, ft, Gf = CONCRETE
     unit = Gf / ft  # mm
     w = np.linspace(0.0, 12.0 * unit, 12001)
@@ -333,7 +334,8 @@ def _plane_law(branch, spacing):
     jump = (T[j + h] - 2.0 * T[j] + T[j - h]) / (x[h] - x[0])  # slope increase
     jump[(x[j] < 0.3) | (x[j] > 3.0)] = -np.inf  # past the peak's own rounding
     q = j[int(np.argmax(jump))]
-    return np.trapezoid(T, w) * ft, T[k], x[q], T[q], float(jump.max())
+    end = x[k + int(np.argmax(T[k:] <= 1e-9))]  # where the last bond reaches s_f
+    return np.trapezoid(T, w) * ft, T[k], x[q], T[q], float(jump.max()), end
 
 
 @pytest.mark.parametrize(("shape", "kink", "w_kink"), [("bilinear", 1 / 3, 0.8),
@@ -346,13 +348,15 @@ def test_plane_of_bilinear_bonds_gives_a_bilinear_law(shape, kink, w_kink, spaci
     of the peak above the published law's kink stress and at 0.7-1 times its opening past
     the peak.  The exponential branch's plane has no such kink (its slope changes
     gradually) and the linear one's lies near zero traction."""
-    area, peak, x_kink, T_kink, jump = _plane_law(shape, spacing)
+    area, peak, x_kink, T_kink, jump, end = _plane_law(shape, spacing)
     assert area == pytest.approx(CONCRETE[2], rel=1e-4)
     assert 1.05 < peak < 1.10
     assert kink + 0.03 < T_kink / peak < kink + 0.07 and 0.7 < x_kink / w_kink < 1.0
     assert jump > 0.4  # Petersson's law's: 0.71 (slope -0.83 then -0.12)
+    if shape == "bilinear":  # the longest bonds reach s_f past Petersson's w_c = 3.6
+        assert 5.0 < end < 7.0
     for other in ("exponential", "linear"):
-        _, _, _, T_other, jump_other = _plane_law(other, spacing)
+        _, _, _, T_other, jump_other, _ = _plane_law(other, spacing)
         assert jump_other < 0.2 or T_other < 0.1
 
 
