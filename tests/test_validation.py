@@ -216,3 +216,28 @@ def test_l_panel_irregular_crack_path_and_peak():
     # broken bonds within 50 mm of the left edge, above the corner and below 360 mm
     left = mid[mid[:, 0] < 50.0]
     assert left.size and np.all((250.0 < left[:, 1]) & (left[:, 1] < 360.0))
+
+
+def test_bilinear_branch_on_the_coarse_cases():
+    """Petersson's bilinear law as the bonds' branch (docs/validation.md, "Bilinear
+    softening"): the coarse panel and beam with ``potential.softening = "bilinear"`` run to
+    1 mm, close their energy balance, and peak where the table says, below the
+    exponential branch's (8719 and 1049 N); the panel's load at 0.368 mm stays half the
+    measured one."""
+    peaks = {}
+    for name, sign in (("winkler_l_panel_coarse.toml", 1.0), ("petersson_beam_coarse.toml", -1.0)):
+        setup = build_setup(load_case(CASES / name, {"potential.softening": "bilinear"}))
+        assert setup.model.law.softening == "bilinear"
+        runner = setup.make_runner()
+        hist = runner.run()
+        assert not runner.stopped_reason, runner.stopped_reason
+        d = sign * np.array([h.displacement for h in hist])
+        F = sign * np.array([h.reaction for h in hist])
+        assert d[-1] == pytest.approx(1.0) and _energy_left(hist) < 1e-3
+        peaks[name] = (float(F.max()), float(d[np.argmax(F)]), float(np.interp(0.368, d, F)))
+    peak, at, after = peaks["winkler_l_panel_coarse.toml"]
+    assert peak == pytest.approx(8506.0, rel=0.01) and at == pytest.approx(0.16, abs=0.011)
+    assert peak < 8719.0 and after == pytest.approx(1995.0, rel=0.03)  # measured: 4022 N
+    peak, at, _ = peaks["petersson_beam_coarse.toml"]
+    assert peak == pytest.approx(1030.0, rel=0.01) and at == pytest.approx(0.39, abs=0.011)
+    assert peak < 1049.0
