@@ -39,3 +39,19 @@ def test_bench_rejects_bad_sizes_with_exit_status_2():
     assert res.returncode == 2
     assert "--sizes: not a list of numbers: '4e4,abc'" in res.stderr
     assert "Traceback" not in res.stderr
+
+
+def test_failure_scaling_splits_the_time_of_a_small_plate(tmp_path):
+    """benchmarks/failure_scaling.py: a 4 mm plate to failure, its parts within its total."""
+    out = tmp_path / "scaling.json"
+    cmd = [sys.executable, str(BENCH / "failure_scaling.py"), "--spacings", "4,2", "--steps",
+           "20", "--json", str(out)]  # fmt: skip
+    res = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=600)
+    rows = json.loads(out.read_text())
+    assert [r["particles"] for r in rows] == [176, 651]
+    for r in rows:
+        assert r["broken"] > 0 and r["newton"] > 0 and r["factorizations"] > 0
+        parts = r["plain_steps_s"] + r["fracture_steps_s"] + r["output_s"]
+        assert abs(parts - r["run_s"]) <= 0.05 * r["run_s"] + 0.05
+        assert r["factor_s"] + r["solve_s"] + r["assembly_s"] <= r["run_s"]
+    assert "exponent 176 -> 651" in res.stdout
