@@ -63,6 +63,21 @@ displacement = { y = DISP }
 """
 
 
+CUBE_3D = (
+    SOLID_3D
+    + """lower = [0.0, 0.0, 0.0]
+upper = [4.0, 4.0, 4.0]
+[potential]
+horizon = 5.0
+[[supports]]
+name = "bottom"
+region = "back"
+fixed = ["x", "y", "z"]
+"""
+)
+"""A 4 mm cube (simple cubic, spacing 1 mm) clamped on its back face, z = 0."""
+
+
 def run(text: str, disp: float, loading: str):
     setup = build_setup(parse_case(BLOCK + text.replace("DISP", repr(disp)) + loading))
     records = setup.make_runner().run()
@@ -230,16 +245,8 @@ def test_a_3d_platen_is_a_square_grid_that_balances_the_support():
     7 x 7 wall particles on the plane z = 4.5, contact with the 25 particles of the top
     face only, and the platen's reaction is the support's."""
     text = (
-        SOLID_3D
-        + """lower = [0.0, 0.0, 0.0]
-upper = [4.0, 4.0, 4.0]
-[potential]
-horizon = 5.0
-[[supports]]
-name = "bottom"
-region = "back"
-fixed = ["x", "y", "z"]
-[[rigid_bodies]]
+        CUBE_3D
+        + """[[rigid_bodies]]
 name = "platen"
 point = [2.0, 2.0, 4.5]
 normal = [0.0, 0.0, -1.0]
@@ -397,16 +404,8 @@ def test_a_3d_cylinder_lies_on_the_cube_along_a_line_and_balances_the_support():
     1e-12 mm), touching the 5 top particles under its lowest line; its reaction is the
     support's."""
     text = (
-        SOLID_3D
-        + """lower = [0.0, 0.0, 0.0]
-upper = [4.0, 4.0, 4.0]
-[potential]
-horizon = 5.0
-[[supports]]
-name = "bottom"
-region = "back"
-fixed = ["x", "y", "z"]
-[[rigid_bodies]]
+        CUBE_3D
+        + """[[rigid_bodies]]
 name = "roller"
 type = "cylinder"
 center = [2.0, 2.0, 6.5]

@@ -180,13 +180,9 @@ def _damaged_state(arrangement="square", shape="linear", seed=3, scale=0.03):
     return model, u, intact, hist
 
 
-@pytest.mark.parametrize("arrangement", ["square", "triangular", "simple_cubic"])
-@pytest.mark.parametrize("shape", SHAPES)
-def test_softening_tangent_matches_finite_differences(arrangement, shape):
-    model, u, intact, hist = _damaged_state(arrangement, shape)
-    resp = pair_response(model, u, intact, False, hist)
-    e = resp.s - model.constants.R
-    assert np.any(resp.K[intact] < 0) and np.any(intact & (hist > e) & (e > XD * model.constants.R))
+def _tangent_error(model, u, intact, hist, resp) -> float:
+    """Relative Frobenius distance of the assembled tangent of ``resp`` from central
+    differences of the internal force (step 1e-7 mm, damage history ``hist`` fixed)."""
     A = TangentPattern(model).assemble(pair_blocks(resp)).toarray()
     n, h = model.n_dofs, 1e-7
     fd = np.empty((n, n))
@@ -196,7 +192,17 @@ def test_softening_tangent_matches_finite_differences(arrangement, shape):
         fp = internal_force(model, pair_response(model, u + d.reshape(u.shape), intact, True, hist))
         fm = internal_force(model, pair_response(model, u - d.reshape(u.shape), intact, True, hist))
         fd[:, k] = (fp - fm) / (2 * h)
-    assert np.linalg.norm(A - fd) / np.linalg.norm(fd) < 1e-6
+    return float(np.linalg.norm(A - fd) / np.linalg.norm(fd))
+
+
+@pytest.mark.parametrize("arrangement", ["square", "triangular", "simple_cubic"])
+@pytest.mark.parametrize("shape", SHAPES)
+def test_softening_tangent_matches_finite_differences(arrangement, shape):
+    model, u, intact, hist = _damaged_state(arrangement, shape)
+    resp = pair_response(model, u, intact, False, hist)
+    e = resp.s - model.constants.R
+    assert np.any(resp.K[intact] < 0) and np.any(intact & (hist > e) & (e > XD * model.constants.R))
+    assert _tangent_error(model, u, intact, hist, resp) < 1e-6
 
 
 @pytest.mark.parametrize("shape", ["bilinear", "bilinear_fib"])
@@ -211,16 +217,7 @@ def test_bilinear_tangent_matches_finite_differences_on_both_segments(shape):
     loading = intact & (hist <= resp.s - R)
     for lo, hi in ((0.0, y1), (y1, 4.0)):  # the first segment, the second
         assert np.count_nonzero(loading & (y > lo) & (y < hi)) >= 3
-    A = TangentPattern(model).assemble(pair_blocks(resp)).toarray()
-    n, h = model.n_dofs, 1e-7
-    fd = np.empty((n, n))
-    for k in range(n):
-        d = np.zeros(n)
-        d[k] = h
-        fp = internal_force(model, pair_response(model, u + d.reshape(u.shape), intact, True, hist))
-        fm = internal_force(model, pair_response(model, u - d.reshape(u.shape), intact, True, hist))
-        fd[:, k] = (fp - fm) / (2 * h)
-    assert np.linalg.norm(A - fd) / np.linalg.norm(fd) < 1e-6
+    assert _tangent_error(model, u, intact, hist, resp) < 1e-6
 
 
 @pytest.mark.parametrize("shape", SHAPES)
