@@ -156,6 +156,7 @@ def test_defaults_are_filled_in():
         "softening": "linear",
         "many_body": False,
         "damage": True,
+        "bonds": True,
     }
     assert d["material"]["thickness"] == 1.0 and "poisson" not in d["material"]
     assert d["material"]["plane"] == "stress"
