@@ -195,12 +195,18 @@ def test_interrupted_and_killed_runs_resume_to_the_serial_run(tmp_path):
     """SIGTERM to the ranks, then SIGKILL to mpirun and the ranks, each followed by
     ``--resume`` on 2 ranks (and once serially from the same checkpoint): the serial
     history, removals and final state of the uninterrupted run."""
-    case = small_case(tmp_path, **{"output_interval = 2.0e-7": "output_interval = 5.0e-8"})
+    # twice the small run's duration: history.csv is rewritten once a second, so the
+    # signal must find the run with many steps left even when the rows appear late
+    more = {
+        "output_interval = 2.0e-7": "output_interval = 5.0e-8",
+        "duration = 2.0e-5": "duration = 1.2e-5",
+    }
+    case = small_case(tmp_path, **more)
     serial = tmp_path / "serial"
     p = pldem_run(1, str(case), "-o", str(serial))
     assert p.returncode == 0, p.stderr
     total = _rows(serial / "history.csv")
-    assert total == 165  # a row every step (and the start)
+    assert total == 328  # a row every step (and the start)
     out = tmp_path / "mpi"
     _stop_after(case, out, 30, signal.SIGTERM, resume=False)
     assert "interrupted by SIGTERM" in (out / "run.log").read_text()
