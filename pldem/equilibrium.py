@@ -353,6 +353,21 @@ class EquilibriumSolver:
             self.system.assemble(replace(resp, K=np.maximum(resp.K, 0.0)), active)
             return self.linear_solve(rhs, report, rtol)
 
+    def _load_rate_rhs(
+        self, resp: PairResponse, v_bar: Array, load_factor: float, active: NDArray[np.bool_]
+    ) -> Array:
+        """Right-hand side [f_local] of the tangent response to a unit load factor.
+
+        The prescribed motion ``v_bar`` [n_dofs] through the tangent, plus the
+        prescribed forces' growth with the load factor; zero on inactive DOFs.
+        """
+        model = self.model
+        rhs = -apply_tangent(model, resp, v_bar)[model.layout.free]
+        if model.loads is not None:
+            rhs += model.loads.rate(load_factor)[model.layout.free]
+        rhs[~active] = 0.0
+        return rhs
+
     def load_rate(self, state: State, control: PathControl | None = None) -> Array | None:
         """The tangent response ``du/dt`` [n_local, dim] of the converged ``state``.
 
@@ -373,10 +388,7 @@ class EquilibriumSolver:
         resp = pair_response(model, state.u, intact, self.options.tangent == "clipped", hist)
         rate = np.zeros(model.n_dofs)
         rate[lay.prescribed] = lay.prescribed_values
-        rhs = -apply_tangent(model, resp, rate)[lay.free]
-        if model.loads is not None:
-            rhs += model.loads.rate(state.load_factor)[lay.free]
-        rhs[~active] = 0.0
+        rhs = self._load_rate_rhs(resp, rate, state.load_factor, active)
         report = NewtonReport(False, state, 0)
         try:
             du_f = self.tangent_solve(resp, active, rhs, report, RATE_RTOL)
@@ -586,10 +598,7 @@ class EquilibriumSolver:
                 dlam = 0.0
                 if control is not None:
                     # bordering: du_f = a + b dlam, with b the response to a unit load factor
-                    rhs_b = -apply_tangent(model, resp, v_bar)[lay.free]
-                    if loads is not None:
-                        rhs_b += loads.rate(lam)[lay.free]  # the forces grow with lambda too
-                    rhs_b[~active] = 0.0
+                    rhs_b = self._load_rate_rhs(resp, v_bar, lam, active)
                     b = self.tangent_solve(resp, active, rhs_b, report)
                     denom = share.dot(c_free, b, free_owned) + c_pres
                     if abs(denom) < 1e-300:
